@@ -1,0 +1,229 @@
+//! The planar object, its environment and the two contacts (paper eq 2, 19-23).
+//!
+//! State `X = [x, x', y, y', phi, phi']` (m, m/s, m, m/s, rad, rad/s), input
+//! `U = [f1x, f1y, f2x, f2y]` (N, base frame). The object obeys `M X'' + Ks (X - Xr) = G f_c`
+//! (eq 19). Two printing errors of the paper are corrected here (NOTES.md notes 1 and 2):
+//!
+//! * eq 21 prints `+K/m` in A; a spring that pulls the object back to its rest pose gives `-K/m`,
+//!   which is what eq 19 says. A scenario can still reproduce the printed matrix with a negative
+//!   stiffness.
+//! * eq 22, last row: the torque of a force f at r is `x fy - y fx`, so the row is
+//!   `[-y1, x1, -y2, x2] / I`; the paper prints `-p_x1` in the second column.
+
+use crate::real::{norm, Real};
+
+/// Mass, inertia and the environment that holds the object.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Object<T> {
+    /// Mass, kg (> 0).
+    pub mass_kg: T,
+    /// Moment of inertia about the centre of mass, kg m^2 (> 0).
+    pub inertia_kg_m2: T,
+    /// Environment stiffness `[kx N/m, ky N/m, kphi N m/rad]`.
+    pub stiffness: [T; 3],
+    /// Rest pose of the environment springs `[x m, y m, phi rad]`.
+    pub rest_pose: [T; 3],
+}
+
+/// One point contact with friction, in the object frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Contact<T> {
+    /// Contact point relative to the centre of mass, object frame, m.
+    pub position_m: [T; 2],
+    /// Inward surface normal (into the object), object frame; normalised by [`GraspModel::new`].
+    pub normal: [T; 2],
+}
+
+/// The object held by two fingers, with the friction coefficient of both contacts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GraspModel<T> {
+    /// The object and its environment.
+    pub object: Object<T>,
+    /// The two contacts; normals are unit vectors once built.
+    pub contacts: [Contact<T>; 2],
+    /// Coulomb friction coefficient of both contacts (> 0).
+    pub mu: T,
+}
+
+/// What is wrong with a model, naming the field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModelError {
+    /// A field is NaN or infinite.
+    NonFinite(&'static str),
+    /// A field must be strictly positive.
+    NotPositive(&'static str),
+    /// A contact normal has zero length (index 0 or 1).
+    ZeroNormal(usize),
+    /// The two contact points coincide: the internal-force direction is undefined.
+    CoincidentContacts,
+}
+
+impl core::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NonFinite(field) => write!(f, "{field}: must be a finite number"),
+            Self::NotPositive(field) => write!(f, "{field}: must be greater than zero"),
+            Self::ZeroNormal(i) => write!(f, "contacts[{i}].normal: must not be the zero vector"),
+            Self::CoincidentContacts => write!(
+                f,
+                "contacts: the two contact points coincide, so the internal-force direction is undefined"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for ModelError {}
+
+fn finite<T: Real>(v: T, field: &'static str) -> Result<T, ModelError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ModelError::NonFinite(field))
+    }
+}
+
+fn positive<T: Real>(v: T, field: &'static str) -> Result<T, ModelError> {
+    if finite(v, field)? > T::zero() {
+        Ok(v)
+    } else {
+        Err(ModelError::NotPositive(field))
+    }
+}
+
+impl<T: Real> GraspModel<T> {
+    /// Validates and builds a model: finite numbers, positive mass, inertia and friction,
+    /// non-zero normals (normalised here), distinct contact points.
+    pub fn new(object: Object<T>, contacts: [Contact<T>; 2], mu: T) -> Result<Self, ModelError> {
+        positive(object.mass_kg, "object.mass_kg")?;
+        positive(object.inertia_kg_m2, "object.inertia_kg_m2")?;
+        for s in object.stiffness {
+            finite(s, "environment.stiffness")?;
+        }
+        for s in object.rest_pose {
+            finite(s, "environment.rest_pose")?;
+        }
+        positive(mu, "friction.mu")?;
+        let mut built = contacts;
+        for (i, c) in built.iter_mut().enumerate() {
+            let (pos, nrm) = if i == 0 {
+                ("contacts[0].position_m", "contacts[0].normal")
+            } else {
+                ("contacts[1].position_m", "contacts[1].normal")
+            };
+            finite(c.position_m[0], pos)?;
+            finite(c.position_m[1], pos)?;
+            finite(c.normal[0], nrm)?;
+            finite(c.normal[1], nrm)?;
+            let len = norm(c.normal);
+            if !(len > T::zero()) || !len.is_finite() {
+                return Err(ModelError::ZeroNormal(i));
+            }
+            c.normal = [c.normal[0] / len, c.normal[1] / len];
+        }
+        let [c1, c2] = built;
+        let d = [
+            c1.position_m[0] - c2.position_m[0],
+            c1.position_m[1] - c2.position_m[1],
+        ];
+        if !(norm(d) > T::zero()) {
+            return Err(ModelError::CoincidentContacts);
+        }
+        Ok(Self {
+            object,
+            contacts: built,
+            mu,
+        })
+    }
+
+    /// The linear model `X' = A X + B U` about the rest pose with the object at phi = 0
+    /// (eq 19 with eq 21-22 corrected as the module doc says). Row-major arrays.
+    pub fn state_matrices(&self) -> ([[T; 6]; 6], [[T; 4]; 6]) {
+        let o = &self.object;
+        let z = T::zero();
+        let one = T::one();
+        let mut a = [[z; 6]; 6];
+        a[0][1] = one;
+        a[2][3] = one;
+        a[4][5] = one;
+        a[1][0] = -o.stiffness[0] / o.mass_kg;
+        a[3][2] = -o.stiffness[1] / o.mass_kg;
+        a[5][4] = -o.stiffness[2] / o.inertia_kg_m2;
+        let mut b = [[z; 4]; 6];
+        let im = one / o.mass_kg;
+        b[1][0] = im;
+        b[1][2] = im;
+        b[3][1] = im;
+        b[3][3] = im;
+        let [c1, c2] = self.contacts;
+        let ii = one / o.inertia_kg_m2;
+        b[5] = [
+            -c1.position_m[1] * ii,
+            c1.position_m[0] * ii,
+            -c2.position_m[1] * ii,
+            c2.position_m[0] * ii,
+        ];
+        (a, b)
+    }
+
+    /// The wrench `[Fx N, Fy N, tau N m]` that holds the object still at `pose` against the
+    /// environment springs: `Ks (pose - rest)`.
+    pub fn holding_wrench(&self, pose: [T; 3]) -> [T; 3] {
+        let o = &self.object;
+        [
+            o.stiffness[0] * (pose[0] - o.rest_pose[0]),
+            o.stiffness[1] * (pose[1] - o.rest_pose[1]),
+            o.stiffness[2] * (pose[2] - o.rest_pose[2]),
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper() -> GraspModel<f64> {
+        crate::gains::PAPER.model::<f64>().unwrap()
+    }
+
+    #[test]
+    fn matrices_match_notes_reference_entries() {
+        let (a, b) = paper().state_matrices();
+        assert!((a[1][0] + 300.0).abs() < 1e-12);
+        assert!((a[3][2] + 240.0).abs() < 1e-12);
+        assert!((a[5][4] + 293.9706).abs() < 1e-4);
+        let row = [-53.0223, 37.8730, -21.8906, 37.8730];
+        for (got, want) in b[5].iter().zip(row) {
+            assert!((got - want).abs() < 1e-4, "{got} vs {want}");
+        }
+        assert!((b[1][0] - 20.0).abs() < 1e-12 && (b[3][3] - 20.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let m = paper();
+        let mut o = m.object;
+        o.mass_kg = 0.0;
+        assert_eq!(
+            GraspModel::new(o, m.contacts, m.mu),
+            Err(ModelError::NotPositive("object.mass_kg"))
+        );
+        let mut c = m.contacts;
+        c[1].normal = [0.0, 0.0];
+        assert_eq!(
+            GraspModel::new(m.object, c, m.mu),
+            Err(ModelError::ZeroNormal(1))
+        );
+        let mut c = m.contacts;
+        c[1].position_m = c[0].position_m;
+        assert_eq!(
+            GraspModel::new(m.object, c, m.mu),
+            Err(ModelError::CoincidentContacts)
+        );
+        let mut c = m.contacts;
+        c[0].position_m[1] = f64::NAN;
+        assert_eq!(
+            GraspModel::new(m.object, c, m.mu),
+            Err(ModelError::NonFinite("contacts[0].position_m"))
+        );
+    }
+}

@@ -1,0 +1,293 @@
+//! Grip policies: how the internal force k is chosen.
+//!
+//! * [`GripPolicy::PaperRule`]: the paper's rule (section 4.1): among the real roots of the two
+//!   quadratics of eq 12, the one with the largest `min(cos theta1, cos theta2)`. It has no answer
+//!   when neither quadratic has a real root (then k = 0, [`KSource::NoRoot`]) and it does not see
+//!   the limit |k| -> infinity.
+//! * [`GripPolicy::MinMax`]: the exact min-max of [`crate::minmax`]; when the infimum is only a
+//!   limit, k goes to the grip force limit in that direction (reported as force-limited).
+//! * [`GripPolicy::LeastSqueeze`]: the least internal force |k| that keeps both friction angles
+//!   at or below `atan(mu) - margin`. Each bound is linear in k (`|a + k b| <= tan(alpha) (c + k d)`
+//!   is two half-lines), so the admissible set is an interval, intersected with
+//!   `|k| <= max_grip_force`; the answer is its point nearest to 0. When the interval is empty the
+//!   best available command is the min-max k restricted to the force limit (the objective is
+//!   quasi-convex, so the restricted optimum is the clamp of the unrestricted one), reported as
+//!   [`KSource::BestEffort`] and, by the angles it gives, as slip risk.
+//! * [`GripPolicy::None`]: no internal force (LQR alone), for comparison.
+//!
+//! **Default: [`GripPolicy::LeastSqueeze`].** On random grasps the exact min-max is unbounded in
+//! a large share of cases (every grasp whose contact line lies inside both friction cones has its
+//! infimum at infinite squeeze; `grasp-design survey` measures the share, see the README), so the
+//! pure min-max would drive the grip to its force limit exactly when the grasp is easiest. The
+//! least squeeze keeps a stated friction margin with the smallest force, which is what protects a
+//! fragile object, and falls back to the min-max when the margin cannot be met.
+//! The paper scenario runs the exact min-max, as the paper does.
+
+use crate::minmax::{crossings, feasible_interval, solve_lines, Line, MinMax};
+use crate::real::Real;
+
+/// How k is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum GripPolicy {
+    /// No internal force: LQR alone.
+    None,
+    /// The paper's root selection on eq 12.
+    PaperRule,
+    /// The exact min-max (crossing or limit).
+    MinMax,
+    /// The least squeeze within the friction margin.
+    #[default]
+    LeastSqueeze,
+}
+
+/// Physical limits of the grip.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GripLimits<T> {
+    /// Coulomb friction coefficient.
+    pub mu: T,
+    /// Margin below the friction-cone angle `atan(mu)` that the least squeeze keeps, radians.
+    pub margin_rad: T,
+    /// The largest internal force magnitude |k| a policy may command, N.
+    pub max_grip_force_n: T,
+}
+
+/// Where the chosen k came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum KSource {
+    /// No internal force requested (policy None).
+    Zero = 0,
+    /// A crossing of eq 12 (paper rule or min-max optimum).
+    Crossing = 1,
+    /// The min-max infimum is a limit: k at the force limit in its direction.
+    Limit = 2,
+    /// Paper rule: neither quadratic had a real root; k = 0.
+    NoRoot = 3,
+    /// Least squeeze: the admissible point nearest to zero.
+    LeastSqueeze = 4,
+    /// No k within the limits meets the margin: the best available (min-max within the limit).
+    BestEffort = 5,
+    /// No k makes both fingers push: k = 0.
+    Infeasible = 6,
+}
+
+/// What the chosen command does at the contacts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum GripStatus {
+    /// Both fingers push and both forces lie inside their friction cones.
+    Held = 0,
+    /// Both fingers push, but a force lies outside its friction cone: the contact would slip.
+    SlipRisk = 1,
+    /// A finger would have to pull (friction angle of 90 degrees or more): contact loss.
+    Pulling = 2,
+}
+
+/// The policy's decision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GripDecision<T> {
+    /// Internal force, N (negative squeezes in an opposed grasp).
+    pub k_n: T,
+    /// Friction angles at k, radians.
+    pub theta_rad: [T; 2],
+    /// Where k came from.
+    pub source: KSource,
+    /// What the command does at the contacts.
+    pub status: GripStatus,
+    /// k was limited to `max_grip_force_n`.
+    pub force_limited: bool,
+}
+
+impl GripPolicy {
+    /// Chooses k for the two fingers' lines (object frame, from the equilibrating forces).
+    pub fn decide<T: Real>(self, lines: &[Line<T>; 2], limits: &GripLimits<T>) -> GripDecision<T> {
+        let (k, source) = match self {
+            Self::None => (T::zero(), KSource::Zero),
+            Self::PaperRule => paper_rule(lines),
+            Self::MinMax => min_max_k(lines),
+            Self::LeastSqueeze => least_squeeze(lines, limits),
+        };
+        finish(lines, limits, k, source)
+    }
+}
+
+fn finish<T: Real>(
+    lines: &[Line<T>; 2],
+    limits: &GripLimits<T>,
+    k: T,
+    source: KSource,
+) -> GripDecision<T> {
+    let lim = limits.max_grip_force_n;
+    let (k, force_limited) = if k > lim {
+        (lim, true)
+    } else if k < -lim {
+        (-lim, true)
+    } else {
+        (k, false)
+    };
+    let theta = [lines[0].angle(k), lines[1].angle(k)];
+    let cone = limits.mu.atan();
+    let pushing = lines[0].normal(k) > T::zero() && lines[1].normal(k) > T::zero();
+    let status = if !pushing {
+        GripStatus::Pulling
+    } else if theta[0] <= cone && theta[1] <= cone {
+        GripStatus::Held
+    } else {
+        GripStatus::SlipRisk
+    };
+    GripDecision {
+        k_n: k,
+        theta_rad: theta,
+        source,
+        status,
+        force_limited,
+    }
+}
+
+fn paper_rule<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
+    let mut best: Option<(T, T)> = None;
+    for k in crossings(lines).into_iter().flatten() {
+        if !k.is_finite() {
+            continue;
+        }
+        let score = lines[0].cos(k).min(lines[1].cos(k));
+        if best.is_none_or(|(_, s)| score > s) {
+            best = Some((k, score));
+        }
+    }
+    match best {
+        Some((k, _)) => (k, KSource::Crossing),
+        None => (T::zero(), KSource::NoRoot),
+    }
+}
+
+fn min_max_k<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
+    match solve_lines(lines) {
+        MinMax::Optimal { k, .. } => (k, KSource::Crossing),
+        // The infimum lies at infinity: ask for an infinite k and let the force limit (reported
+        // as force-limited) bring it back.
+        MinMax::Unbounded { direction, .. } => (
+            direction.sign::<T>() * T::c(f64::INFINITY),
+            KSource::Limit,
+        ),
+        MinMax::Infeasible => (T::zero(), KSource::Infeasible),
+    }
+}
+
+/// The interval of k with `|a + k b| <= tau (c + k d)` for both fingers and `|k| <= max`.
+fn margin_interval<T: Real>(lines: &[Line<T>; 2], tau: T, max: T) -> Option<(T, T)> {
+    let mut lo = -max;
+    let mut hi = max;
+    for l in lines {
+        // +-(a + k b) <= tau (c + k d)  <=>  k (+-b - tau d) <= tau c -+ a.
+        for s in [T::one(), -T::one()] {
+            let coef = s * l.b - tau * l.d;
+            let rhs = tau * l.c - s * l.a;
+            if coef > T::zero() {
+                hi = hi.min(rhs / coef);
+            } else if coef < T::zero() {
+                lo = lo.max(rhs / coef);
+            } else if rhs < T::zero() {
+                return None;
+            }
+        }
+    }
+    if lo <= hi {
+        Some((lo, hi))
+    } else {
+        None
+    }
+}
+
+fn least_squeeze<T: Real>(lines: &[Line<T>; 2], limits: &GripLimits<T>) -> (T, KSource) {
+    let alpha = limits.mu.atan() - limits.margin_rad;
+    if alpha > T::zero() {
+        let tau = alpha.tan();
+        if let Some((lo, hi)) = margin_interval(lines, tau, limits.max_grip_force_n) {
+            // The admissible set also needs both normals strictly positive; with tau > 0 the
+            // bounds imply c + k d >= 0, equal to 0 only where the force vanishes.
+            let k = T::zero().max(lo).min(hi);
+            if feasible_interval(lines).is_some_and(|f| f.contains(k)) {
+                return (k, KSource::LeastSqueeze);
+            }
+        }
+    }
+    match min_max_k(lines) {
+        (_, KSource::Infeasible) => (T::zero(), KSource::Infeasible),
+        (k, _) => (k, KSource::BestEffort),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::minmax::lines_from_geometry;
+
+    fn limits() -> GripLimits<f64> {
+        GripLimits {
+            mu: 0.5,
+            margin_rad: 2f64.to_radians(),
+            max_grip_force_n: 20.0,
+        }
+    }
+
+    fn antipodal(fx: f64) -> [Line<f64>; 2] {
+        lines_from_geometry(
+            [[0.0, 0.05], [0.0, -0.05]],
+            [[0.0, -1.0], [0.0, 1.0]],
+            [[fx, 0.0], [fx, 0.0]],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn least_squeeze_meets_the_margin_exactly() {
+        let lines = antipodal(1.0);
+        let sut = GripPolicy::LeastSqueeze.decide(&lines, &limits());
+        assert_eq!(sut.source, KSource::LeastSqueeze);
+        assert_eq!(sut.status, GripStatus::Held);
+        let alpha = 0.5f64.atan() - 2f64.to_radians();
+        // Tangential 1 N: the normal force must be 1/tan(alpha); the squeeze supplies it all.
+        assert!((sut.k_n + 1.0 / alpha.tan()).abs() < 1e-12);
+        assert!((sut.theta_rad[0] - alpha).abs() < 1e-12);
+    }
+
+    #[test]
+    fn min_max_on_antipodal_goes_to_the_force_limit_and_says_so() {
+        let sut = GripPolicy::MinMax.decide(&antipodal(1.0), &limits());
+        assert_eq!(sut.source, KSource::Limit);
+        assert!(sut.force_limited);
+        assert_eq!(sut.k_n, -20.0);
+        assert_eq!(sut.status, GripStatus::Held);
+    }
+
+    #[test]
+    fn slip_risk_carries_the_best_command_within_the_limit() {
+        // 15 N tangential at each finger needs 30 N of squeeze at mu = 0.5: over the 20 N limit.
+        let sut = GripPolicy::LeastSqueeze.decide(&antipodal(15.0), &limits());
+        assert_eq!(sut.source, KSource::BestEffort);
+        assert_eq!(sut.status, GripStatus::SlipRisk);
+        assert_eq!(sut.k_n, -20.0);
+        assert!(sut.force_limited);
+    }
+
+    #[test]
+    fn no_internal_force_when_lqr_alone() {
+        let sut = GripPolicy::None.decide(&antipodal(1.0), &limits());
+        assert_eq!(sut.k_n, 0.0);
+        assert_eq!(sut.status, GripStatus::Pulling);
+    }
+
+    #[test]
+    fn paper_rule_picks_the_equal_angle_root() {
+        let lines = lines_from_geometry(
+            [[0.1, 0.0], [-0.1, 0.0]],
+            [[0.0, 1.0], [0.0, 1.0]],
+            [[1.0, 1.0], [0.0, 1.0]],
+        )
+        .unwrap();
+        let sut = GripPolicy::PaperRule.decide(&lines, &limits());
+        assert_eq!(sut.source, KSource::Crossing);
+        assert!((sut.k_n + 0.5).abs() < 1e-12);
+    }
+}
