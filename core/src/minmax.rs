@@ -64,14 +64,20 @@ pub struct Line<T> {
 
 impl<T: Real> Line<T> {
     /// The line of a finger with equilibrating force `f`, inward unit normal `n`, and internal
-    /// direction `dir` (`u` for finger 1, `-u` for finger 2).
+    /// direction `dir` (`u` for finger 1, `-u` for finger 2), both unit vectors.
+    ///
+    /// The rates `b = t.dir` and `d = n.dir` are products of unit vectors, in [-1, 1]; a value
+    /// within a few ulps of zero is the rounding noise of a perpendicular pair and is taken as
+    /// exactly zero, so that a normal perpendicular to the contact line does not turn into a
+    /// feasible bound at |k| ~ 1e16.
     pub fn new(n: [T; 2], f: [T; 2], dir: [T; 2]) -> Self {
         let t = perp(n);
+        let snap = |v: T| if v.abs() <= T::tie_tolerance() { T::zero() } else { v };
         Self {
             a: dot(t, f),
-            b: dot(t, dir),
+            b: snap(dot(t, dir)),
             c: dot(n, f),
-            d: dot(n, dir),
+            d: snap(dot(n, dir)),
         }
     }
 

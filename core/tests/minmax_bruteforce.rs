@@ -1,0 +1,238 @@
+//! The exact min-max against a brute-force search over k, on random grasps whose generator
+//! produces every case kind: generic optimum, unbounded (antipodal-like), infeasible, zero
+//! wrench, degenerate quadratics (normals perpendicular to the contact line), no real root, roots
+//! outside the feasible set, coincident contact points.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+use grasp_core::minmax::{crossings, feasible_interval, lines_from_geometry, solve, Line, MinMax};
+use proptest::prelude::*;
+
+type V = [f64; 2];
+
+/// The grid the brute force searches: +-10^(e/200) for e in [-1200, 1200], and 0.
+fn grid() -> Vec<f64> {
+    let mut g = vec![0.0];
+    for e in -1200..=1200 {
+        let m = 10f64.powf(e as f64 / 200.0);
+        g.push(m);
+        g.push(-m);
+    }
+    g
+}
+
+/// Both fingers push at k: computed from the raw vectors, not from the solver's lines.
+fn pushes(r: [V; 2], n: [V; 2], f: [V; 2], k: f64) -> Option<f64> {
+    let d = [r[0][0] - r[1][0], r[0][1] - r[1][1]];
+    let l = d[0].hypot(d[1]);
+    let u = [d[0] / l, d[1] / l];
+    let p1 = [f[0][0] + k * u[0], f[0][1] + k * u[1]];
+    let p2 = [f[1][0] - k * u[0], f[1][1] - k * u[1]];
+    let ang = |n: V, p: V| {
+        let nl = n[0].hypot(n[1]);
+        let (nx, ny) = (n[0] / nl, n[1] / nl);
+        let c = nx * p[0] + ny * p[1];
+        let cross = nx * p[1] - ny * p[0];
+        (c, cross.abs().atan2(c))
+    };
+    let (c1, t1) = ang(n[0], p1);
+    let (c2, t2) = ang(n[1], p2);
+    (c1 > 0.0 && c2 > 0.0).then_some(t1.max(t2))
+}
+
+fn brute(r: [V; 2], n: [V; 2], f: [V; 2]) -> Option<f64> {
+    grid()
+        .into_iter()
+        .filter_map(|k| pushes(r, n, f, k))
+        .min_by(f64::total_cmp)
+}
+
+fn unit(a: f64) -> V {
+    [a.cos(), a.sin()]
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Kind {
+    Generic,
+    Antipodal,
+    ZeroWrench,
+    PerpendicularNormals,
+}
+
+fn generic() -> impl Strategy<Value = (Kind, [V; 2], [V; 2], [V; 2])> {
+    let ang = -3.2f64..3.2;
+    let pos = -0.2f64..0.2;
+    let force = -5.0f64..5.0;
+    (pos.clone(), pos.clone(), pos.clone(), pos, ang.clone(), ang,
+     force.clone(), force.clone(), force.clone(), force)
+        .prop_map(|(a, b, c, d, t1, t2, f1, f2, f3, f4)| {
+            (Kind::Generic, [[a, b], [c, d]], [unit(t1), unit(t2)], [[f1, f2], [f3, f4]])
+        })
+}
+
+fn case() -> impl Strategy<Value = (Kind, [V; 2], [V; 2], [V; 2])> {
+    let ang = -3.2f64..3.2;
+    let pos = -0.2f64..0.2;
+    let force = -5.0f64..5.0;
+    prop_oneof![
+        generic(),
+        // Contact line along both normals (opposed faces), plus a tilt of the normals.
+        (ang.clone(), -0.3f64..0.3, -0.3f64..0.3, force.clone(), force.clone(), force.clone(),
+         force.clone())
+            .prop_map(|(t, e1, e2, f1, f2, f3, f4)| {
+                let u = unit(t);
+                let r = [[0.05 * u[0], 0.05 * u[1]], [-0.05 * u[0], -0.05 * u[1]]];
+                (Kind::Antipodal, r, [unit(t + std::f64::consts::PI + e1), unit(t + e2)],
+                 [[f1, f2], [f3, f4]])
+            }),
+        (pos.clone(), pos.clone(), pos.clone(), pos.clone(), ang.clone(), ang.clone())
+            .prop_map(|(a, b, c, d, t1, t2)| {
+                (Kind::ZeroWrench, [[a, b], [c, d]], [unit(t1), unit(t2)], [[0.0; 2]; 2])
+            }),
+        // Both normals perpendicular to the contact line: d1 = d2 = 0, degenerate quadratics.
+        (ang.clone(), any::<bool>(), any::<bool>(), force.clone(), force.clone(), force.clone(),
+         force)
+            .prop_map(|(t, s1, s2, f1, f2, f3, f4)| {
+                let u = unit(t);
+                let p = [-u[1], u[0]];
+                let n1 = if s1 { p } else { [-p[0], -p[1]] };
+                let n2 = if s2 { p } else { [-p[0], -p[1]] };
+                let r = [[0.05 * u[0], 0.05 * u[1]], [-0.05 * u[0], -0.05 * u[1]]];
+                (Kind::PerpendicularNormals, r, [n1, n2], [[f1, f2], [f3, f4]])
+            }),
+    ]
+}
+
+fn check(r: [V; 2], n: [V; 2], f: [V; 2]) -> Result<(), TestCaseError> {
+    let sut = solve(r, n, f).unwrap();
+    let bf = brute(r, n, f);
+    match sut {
+        MinMax::Optimal { k, theta_rad, thetas_rad } => {
+            let at = pushes(r, n, f, k);
+            prop_assert!(at.is_some(), "optimal k = {k} does not make both fingers push");
+            prop_assert!((at.unwrap() - theta_rad).abs() < 1e-9);
+            prop_assert!((thetas_rad[0].max(thetas_rad[1]) - theta_rad).abs() < 1e-12);
+            if let Some(b) = bf {
+                prop_assert!(b >= theta_rad - 1e-9, "grid found {b} below the optimum {theta_rad}");
+            }
+        }
+        MinMax::Unbounded { direction, theta_limit_rad } => {
+            if let Some(b) = bf {
+                prop_assert!(b >= theta_limit_rad - 1e-9, "grid found {b} below the limit");
+            }
+            // Far out in that direction the angles approach the limit from above.
+            let s = direction.sign::<f64>();
+            let far = pushes(r, n, f, s * 1e9);
+            prop_assert!(far.is_some());
+            prop_assert!((far.unwrap() - theta_limit_rad).abs() < 1e-6);
+        }
+        MinMax::Infeasible => {
+            prop_assert!(bf.is_none(), "grid found a pushing k: {bf:?}");
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3000))]
+    #[test]
+    fn min_max_matches_brute_force((_kind, r, n, f) in case()) {
+        let d = (r[0][0] - r[1][0]).hypot(r[0][1] - r[1][1]);
+        prop_assume!(d > 1e-6);
+        check(r, n, f)?;
+    }
+
+    #[test]
+    fn f32_solver_agrees_with_f64_on_generic_grasps((_kind, r, n, f) in generic()) {
+        let d = (r[0][0] - r[1][0]).hypot(r[0][1] - r[1][1]);
+        prop_assume!(d > 1e-3);
+        let a = solve(r, n, f).unwrap();
+        let c = |v: [V; 2]| v.map(|x| x.map(|y| y as f32));
+        let b = solve(c(r), c(n), c(f)).unwrap();
+        match (a, b) {
+            (MinMax::Optimal { theta_rad: x, .. }, MinMax::Optimal { theta_rad: y, .. }) => {
+                prop_assert!((x - f64::from(y)).abs() < 1e-3);
+            }
+            (MinMax::Infeasible, MinMax::Infeasible) => {}
+            (MinMax::Unbounded { theta_limit_rad: x, .. }, MinMax::Unbounded { theta_limit_rad: y, .. }) => {
+                prop_assert!((x - f64::from(y)).abs() < 1e-4);
+            }
+            // Near a tie between a crossing and the limit the two precisions may differ in kind;
+            // the value must still agree.
+            (x, y) => {
+                let v = |m: &MinMax<f64>| match *m { MinMax::Optimal { theta_rad, .. } => theta_rad,
+                    MinMax::Unbounded { theta_limit_rad, .. } => theta_limit_rad, MinMax::Infeasible => f64::NAN };
+                let w = match y { MinMax::Optimal { theta_rad, .. } => f64::from(theta_rad),
+                    MinMax::Unbounded { theta_limit_rad, .. } => f64::from(theta_limit_rad), MinMax::Infeasible => f64::NAN };
+                prop_assert!((v(&x) - w).abs() < 1e-3, "{x:?} vs {y:?}");
+            }
+        }
+    }
+}
+
+/// Classifies what the solver met on the way: used to show the generator covers every case.
+#[derive(Debug, Default)]
+struct Seen {
+    optimal: usize,
+    unbounded: usize,
+    infeasible: usize,
+    zero_wrench: usize,
+    linear_or_constant_quadratic: usize,
+    no_real_root: usize,
+    root_outside_feasible_set: usize,
+}
+
+fn classify(seen: &mut Seen, kind: Kind, lines: &[Line<f64>; 2], result: &MinMax<f64>) {
+    match result {
+        MinMax::Optimal { .. } => seen.optimal += 1,
+        MinMax::Unbounded { .. } => seen.unbounded += 1,
+        MinMax::Infeasible => seen.infeasible += 1,
+    }
+    if kind == Kind::ZeroWrench {
+        seen.zero_wrench += 1;
+    }
+    let [l1, l2] = lines;
+    for sigma in [-1.0, 1.0] {
+        let q2 = l1.b * l2.d + sigma * l2.b * l1.d;
+        let q1 = l1.a * l2.d + l1.b * l2.c + sigma * (l2.a * l1.d + l2.b * l1.c);
+        let q0 = l1.a * l2.c + sigma * l2.a * l1.c;
+        if q2 == 0.0 {
+            seen.linear_or_constant_quadratic += 1;
+        } else if q1 * q1 - 4.0 * q2 * q0 < 0.0 {
+            seen.no_real_root += 1;
+        }
+    }
+    if let Some(f) = feasible_interval(lines) {
+        if crossings(lines).into_iter().flatten().any(|k| !f.contains(k)) {
+            seen.root_outside_feasible_set += 1;
+        }
+    }
+}
+
+#[test]
+fn generator_covers_every_case_kind() {
+    use proptest::strategy::ValueTree;
+    use proptest::test_runner::TestRunner;
+    let mut runner = TestRunner::deterministic();
+    let strat = case();
+    let mut seen = Seen::default();
+    for _ in 0..4000 {
+        let (kind, r, n, f) = strat.new_tree(&mut runner).unwrap().current();
+        let Ok(lines) = lines_from_geometry(r, n, f) else { continue };
+        let res = solve(r, n, f).unwrap();
+        classify(&mut seen, kind, &lines, &res);
+    }
+    println!("{seen:?}");
+    assert!(seen.optimal > 100, "{seen:?}");
+    assert!(seen.unbounded > 100, "{seen:?}");
+    assert!(seen.infeasible > 100, "{seen:?}");
+    assert!(seen.zero_wrench > 100, "{seen:?}");
+    assert!(seen.linear_or_constant_quadratic > 100, "{seen:?}");
+    assert!(seen.no_real_root > 100, "{seen:?}");
+    assert!(seen.root_outside_feasible_set > 100, "{seen:?}");
+}
+
+#[test]
+fn coincident_contacts_are_an_error_not_a_result() {
+    let r = [[0.01, 0.02], [0.01, 0.02]];
+    assert!(solve(r, [[0.0, 1.0]; 2], [[1.0, 1.0]; 2]).is_err());
+}

@@ -1,0 +1,163 @@
+//! `grasp-design`: gain design and single problems from JSON. See `grasp-design --help`.
+
+use std::io::{self, Write};
+use std::path::Path;
+use std::process::ExitCode;
+
+use grasp_design::scenario::Scenario;
+use grasp_design::{cli_lqr, cli_minmax, gains, survey};
+
+const HELP: &str = "\
+grasp-design: host tool of the planar grasp controller
+
+USAGE:
+  grasp-design lqr                     one LQR problem, JSON on stdin
+  grasp-design minmax                  friction-angle min-max problems, JSON lines on stdin
+  grasp-design gains SCENARIO [--rust] the gain table of a scenario file
+  grasp-design survey [--count N] [--seed S]
+                                       how often the min-max is unbounded on random grasps
+
+lqr
+  stdin:  {\"a\":[[..]],\"b\":[[..]],\"q\":[[..]],\"r\":[[..]],\"n\":[[..]],\"discrete\":false}
+          (\"n\" and \"discrete\" optional). Cost x'Qx + u'Ru + 2x'Nu, control u = -K x.
+  stdout: {\"k\":[[..]],\"s\":[[..]],\"poles\":[[re,im],..]} (closed-loop poles of A - BK)
+  Invalid input, or no stabilising solution: exit status 2 and a one-line reason on stderr.
+
+minmax
+  stdin, one problem a line: {\"r1\":[x,y],\"r2\":[x,y],\"n1\":[x,y],\"n2\":[x,y],\"f1\":[x,y],\"f2\":[x,y]}
+          contact points, inward normals (normalised here), equilibrating forces.
+  stdout, one answer a line:
+          {\"status\":\"optimal\"|\"unbounded\"|\"infeasible\",\"k\":..,\"theta_deg\":..,\"theta1_deg\":..,\"theta2_deg\":..}
+          P1 = f1 + k u, P2 = f2 - k u, u = (r1 - r2)/|r1 - r2|, theta_deg = max(theta1, theta2).
+          Unbounded: k is null, theta_deg is the limit as |k| -> infinity.
+          A bad line gets {\"error\":\"...\"} and the rest is still processed.
+
+gains SCENARIO
+  Designs and verifies the scenario's gain (continuous or discrete LQR as the file says) and
+  prints {\"scenario\",\"design\",\"rate_hz\",\"k\",\"s\",\"poles\",\"residual\"} as JSON; with --rust, the
+  ControllerSpec source that grasp-core embeds (core/src/gains/NAME.rs; scripts/regen-gains
+  rewrites them all).
+
+survey
+  Draws random grasps (default 100000, seed 1) and prints the share of optimal, unbounded and
+  infeasible min-max results as JSON.
+";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let code = match args.first().map(String::as_str) {
+        None | Some("-h" | "--help" | "help") => {
+            print!("{HELP}");
+            0
+        }
+        Some("lqr") => cli_lqr::run(&mut io::stdin().lock(), &mut io::stdout(), &mut io::stderr()),
+        Some("minmax") => {
+            cli_minmax::run(&mut io::stdin().lock(), &mut io::stdout(), &mut io::stderr())
+        }
+        Some("gains") => run_gains(&args[1..]),
+        Some("survey") => run_survey(&args[1..]),
+        Some(other) => {
+            eprintln!("error: unknown command '{other}' (see grasp-design --help)");
+            2
+        }
+    };
+    ExitCode::from(code as u8)
+}
+
+fn run_gains(args: &[String]) -> i32 {
+    let mut path = None;
+    let mut rust = false;
+    for a in args {
+        match a.as_str() {
+            "--rust" => rust = true,
+            s if s.starts_with('-') => {
+                eprintln!("error: gains: unknown option '{s}'");
+                return 2;
+            }
+            s => path = Some(s.to_string()),
+        }
+    }
+    let Some(path) = path else {
+        eprintln!("error: gains: missing SCENARIO (a scenario .toml file)");
+        return 2;
+    };
+    let s = match Scenario::load(Path::new(&path)) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return 2;
+        }
+    };
+    let d = match gains::design(&s) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("error: {path}: {e}");
+            return 2;
+        }
+    };
+    let mut out = io::stdout().lock();
+    let res = if rust {
+        write!(out, "{}", gains::rust_table(&s, &d.gain))
+    } else {
+        let rows = |m: &nalgebra::DMatrix<f64>| -> Vec<Vec<f64>> {
+            (0..m.nrows())
+                .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+                .collect()
+        };
+        let poles: Vec<[f64; 2]> = d.solution.poles.iter().map(|p| [p.re, p.im]).collect();
+        let v = serde_json::json!({
+            "scenario": s.name,
+            "design": if d.problem.discrete { "discrete" } else { "continuous" },
+            "rate_hz": s.control.rate_hz,
+            "k": rows(&d.solution.k),
+            "s": rows(&d.solution.s),
+            "poles": poles,
+            "residual": d.solution.residual,
+        });
+        writeln!(out, "{v}")
+    };
+    match res {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: writing stdout: {e}");
+            1
+        }
+    }
+}
+
+fn run_survey(args: &[String]) -> i32 {
+    let mut count = 100_000u64;
+    let mut seed = 1u64;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let target = match a.as_str() {
+            "--count" => &mut count,
+            "--seed" => &mut seed,
+            other => {
+                eprintln!("error: survey: unknown option '{other}'");
+                return 2;
+            }
+        };
+        match it.next().map(|v| v.parse::<u64>()) {
+            Some(Ok(v)) => *target = v,
+            _ => {
+                eprintln!("error: survey: {a} needs a whole number");
+                return 2;
+            }
+        }
+    }
+    let s = survey::run(count, seed);
+    let share = |n: u64| n as f64 / s.total.max(1) as f64;
+    println!(
+        "{}",
+        serde_json::json!({
+            "grasps": s.total,
+            "seed": seed,
+            "optimal": share(s.optimal),
+            "unbounded": share(s.unbounded),
+            "infeasible": share(s.infeasible),
+            "unbounded_limit_below_30deg": share(s.unbounded_below_30deg),
+        })
+    );
+    0
+}
