@@ -11,7 +11,7 @@
 //! the forces into the object frame and back, so nothing is recomputed per step.
 
 use crate::model::{GraspModel, ModelError};
-use crate::real::{norm, perp, Real};
+use crate::real::{is_positive, norm, perp, Real};
 
 /// The constant object-frame geometry of a two-finger grasp.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,7 +43,7 @@ impl<T: Real> Grasp<T> {
         let (r1, r2) = (c1.position_m, c2.position_m);
         let d = [r1[0] - r2[0], r1[1] - r2[1]];
         let len = norm(d);
-        if !(len > T::zero()) {
+        if !is_positive(len) {
             return Err(ModelError::CoincidentContacts);
         }
         let g = grasp_matrix(r1, r2);

@@ -35,7 +35,16 @@
     clippy::unimplemented,
     clippy::unreachable
 )]
-#![cfg_attr(test, allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing))]
+#![cfg_attr(
+    test,
+    allow(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::indexing_slicing,
+        clippy::panic,
+        clippy::needless_range_loop
+    )
+)]
 
 pub mod controller;
 pub mod friction;

@@ -47,7 +47,7 @@
 //! `|k| = 1 N` in the squeezing direction), otherwise `k = 0`.
 
 use crate::friction::angle_rad;
-use crate::real::{dot, norm, perp, Real};
+use crate::real::{dot, is_positive, norm, perp, Real};
 
 /// The affine components of one finger's force in k: tangential `a + k b`, normal `c + k d`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,7 +72,13 @@ impl<T: Real> Line<T> {
     /// feasible bound at |k| ~ 1e16.
     pub fn new(n: [T; 2], f: [T; 2], dir: [T; 2]) -> Self {
         let t = perp(n);
-        let snap = |v: T| if v.abs() <= T::tie_tolerance() { T::zero() } else { v };
+        let snap = |v: T| {
+            if v.abs() <= T::tie_tolerance() {
+                T::zero()
+            } else {
+                v
+            }
+        };
         Self {
             a: dot(t, f),
             b: snap(dot(t, dir)),
@@ -208,12 +214,12 @@ pub fn feasible_interval<T: Real>(lines: &[Line<T>; 2]) -> Option<Interval<T>> {
         } else if l.d < T::zero() {
             let b = -l.c / l.d;
             hi = Some(hi.map_or(b, |v| v.min(b)));
-        } else if !(l.c > T::zero()) {
+        } else if !is_positive(l.c) {
             return None;
         }
     }
     if let (Some(l), Some(h)) = (lo, hi) {
-        if !(l < h) {
+        if !is_positive(h - l) {
             return None;
         }
     }
@@ -289,11 +295,7 @@ pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
         return MinMax::Infeasible;
     };
     let cross = crossings(lines);
-    let zeros = [
-        zero_of(&lines[0]),
-        zero_of(&lines[1]),
-        Some(probe(&f)),
-    ];
+    let zeros = [zero_of(&lines[0]), zero_of(&lines[1]), Some(probe(&f))];
     let mut best: Option<(T, T, [T; 2])> = None;
     for k in cross.into_iter().chain(zeros).flatten() {
         if !k.is_finite() || !f.contains(k) {
@@ -366,14 +368,14 @@ pub fn lines_from_geometry<T: Real>(
     let [r1, r2] = r;
     let d = [r1[0] - r2[0], r1[1] - r2[1]];
     let len = norm(d);
-    if !(len > T::zero()) || !len.is_finite() {
+    if !is_positive(len) || !len.is_finite() {
         return Err(GeometryError::CoincidentContacts);
     }
     let u = [d[0] / len, d[1] / len];
     let mut unit = [[T::zero(); 2]; 2];
     for (i, (dst, src)) in unit.iter_mut().zip(n).enumerate() {
         let l = norm(src);
-        if !(l > T::zero()) || !l.is_finite() {
+        if !is_positive(l) || !l.is_finite() {
             return Err(GeometryError::ZeroNormal(i));
         }
         *dst = [src[0] / l, src[1] / l];

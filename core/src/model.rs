@@ -10,7 +10,7 @@
 //! * eq 22, last row: the torque of a force f at r is `x fy - y fx`, so the row is
 //!   `[-y1, x1, -y2, x2] / I`; the paper prints `-p_x1` in the second column.
 
-use crate::real::{norm, Real};
+use crate::real::{is_positive, norm, Real};
 
 /// Mass, inertia and the environment that holds the object.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -115,7 +115,7 @@ impl<T: Real> GraspModel<T> {
             finite(c.normal[0], nrm)?;
             finite(c.normal[1], nrm)?;
             let len = norm(c.normal);
-            if !(len > T::zero()) || !len.is_finite() {
+            if !is_positive(len) || !len.is_finite() {
                 return Err(ModelError::ZeroNormal(i));
             }
             c.normal = [c.normal[0] / len, c.normal[1] / len];
@@ -125,7 +125,7 @@ impl<T: Real> GraspModel<T> {
             c1.position_m[0] - c2.position_m[0],
             c1.position_m[1] - c2.position_m[1],
         ];
-        if !(norm(d) > T::zero()) {
+        if !is_positive(norm(d)) {
             return Err(ModelError::CoincidentContacts);
         }
         Ok(Self {

@@ -166,10 +166,9 @@ fn min_max_k<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
         MinMax::Optimal { k, .. } => (k, KSource::Crossing),
         // The infimum lies at infinity: ask for an infinite k and let the force limit (reported
         // as force-limited) bring it back.
-        MinMax::Unbounded { direction, .. } => (
-            direction.sign::<T>() * T::c(f64::INFINITY),
-            KSource::Limit,
-        ),
+        MinMax::Unbounded { direction, .. } => {
+            (direction.sign::<T>() * T::c(f64::INFINITY), KSource::Limit)
+        }
         MinMax::Infeasible => (T::zero(), KSource::Infeasible),
     }
 }

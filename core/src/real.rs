@@ -65,3 +65,9 @@ pub fn rotate<T: Real>(v: [T; 2], sin: T, cos: T) -> [T; 2] {
 pub fn norm<T: Real>(v: [T; 2]) -> T {
     (v[0] * v[0] + v[1] * v[1]).sqrt()
 }
+
+/// `x > 0`, false for NaN: `!is_positive(x)` reads "zero, negative or not a number".
+#[inline]
+pub fn is_positive<T: Real>(x: T) -> bool {
+    x > T::zero()
+}

@@ -62,10 +62,25 @@ fn generic() -> impl Strategy<Value = (Kind, [V; 2], [V; 2], [V; 2])> {
     let ang = -3.2f64..3.2;
     let pos = -0.2f64..0.2;
     let force = -5.0f64..5.0;
-    (pos.clone(), pos.clone(), pos.clone(), pos, ang.clone(), ang,
-     force.clone(), force.clone(), force.clone(), force)
+    (
+        pos.clone(),
+        pos.clone(),
+        pos.clone(),
+        pos,
+        ang.clone(),
+        ang,
+        force.clone(),
+        force.clone(),
+        force.clone(),
+        force,
+    )
         .prop_map(|(a, b, c, d, t1, t2, f1, f2, f3, f4)| {
-            (Kind::Generic, [[a, b], [c, d]], [unit(t1), unit(t2)], [[f1, f2], [f3, f4]])
+            (
+                Kind::Generic,
+                [[a, b], [c, d]],
+                [unit(t1), unit(t2)],
+                [[f1, f2], [f3, f4]],
+            )
         })
 }
 
@@ -76,28 +91,63 @@ fn case() -> impl Strategy<Value = (Kind, [V; 2], [V; 2], [V; 2])> {
     prop_oneof![
         generic(),
         // Contact line along both normals (opposed faces), plus a tilt of the normals.
-        (ang.clone(), -0.3f64..0.3, -0.3f64..0.3, force.clone(), force.clone(), force.clone(),
-         force.clone())
+        (
+            ang.clone(),
+            -0.3f64..0.3,
+            -0.3f64..0.3,
+            force.clone(),
+            force.clone(),
+            force.clone(),
+            force.clone()
+        )
             .prop_map(|(t, e1, e2, f1, f2, f3, f4)| {
                 let u = unit(t);
                 let r = [[0.05 * u[0], 0.05 * u[1]], [-0.05 * u[0], -0.05 * u[1]]];
-                (Kind::Antipodal, r, [unit(t + std::f64::consts::PI + e1), unit(t + e2)],
-                 [[f1, f2], [f3, f4]])
+                (
+                    Kind::Antipodal,
+                    r,
+                    [unit(t + std::f64::consts::PI + e1), unit(t + e2)],
+                    [[f1, f2], [f3, f4]],
+                )
             }),
-        (pos.clone(), pos.clone(), pos.clone(), pos.clone(), ang.clone(), ang.clone())
+        (
+            pos.clone(),
+            pos.clone(),
+            pos.clone(),
+            pos.clone(),
+            ang.clone(),
+            ang.clone()
+        )
             .prop_map(|(a, b, c, d, t1, t2)| {
-                (Kind::ZeroWrench, [[a, b], [c, d]], [unit(t1), unit(t2)], [[0.0; 2]; 2])
+                (
+                    Kind::ZeroWrench,
+                    [[a, b], [c, d]],
+                    [unit(t1), unit(t2)],
+                    [[0.0; 2]; 2],
+                )
             }),
         // Both normals perpendicular to the contact line: d1 = d2 = 0, degenerate quadratics.
-        (ang.clone(), any::<bool>(), any::<bool>(), force.clone(), force.clone(), force.clone(),
-         force)
+        (
+            ang.clone(),
+            any::<bool>(),
+            any::<bool>(),
+            force.clone(),
+            force.clone(),
+            force.clone(),
+            force
+        )
             .prop_map(|(t, s1, s2, f1, f2, f3, f4)| {
                 let u = unit(t);
                 let p = [-u[1], u[0]];
                 let n1 = if s1 { p } else { [-p[0], -p[1]] };
                 let n2 = if s2 { p } else { [-p[0], -p[1]] };
                 let r = [[0.05 * u[0], 0.05 * u[1]], [-0.05 * u[0], -0.05 * u[1]]];
-                (Kind::PerpendicularNormals, r, [n1, n2], [[f1, f2], [f3, f4]])
+                (
+                    Kind::PerpendicularNormals,
+                    r,
+                    [n1, n2],
+                    [[f1, f2], [f3, f4]],
+                )
             }),
     ]
 }
@@ -106,18 +156,34 @@ fn check(r: [V; 2], n: [V; 2], f: [V; 2]) -> Result<(), TestCaseError> {
     let sut = solve(r, n, f).unwrap();
     let bf = brute(r, n, f);
     match sut {
-        MinMax::Optimal { k, theta_rad, thetas_rad } => {
+        MinMax::Optimal {
+            k,
+            theta_rad,
+            thetas_rad,
+        } => {
             let at = pushes(r, n, f, k);
-            prop_assert!(at.is_some(), "optimal k = {k} does not make both fingers push");
+            prop_assert!(
+                at.is_some(),
+                "optimal k = {k} does not make both fingers push"
+            );
             prop_assert!((at.unwrap() - theta_rad).abs() < 1e-9);
             prop_assert!((thetas_rad[0].max(thetas_rad[1]) - theta_rad).abs() < 1e-12);
             if let Some(b) = bf {
-                prop_assert!(b >= theta_rad - 1e-9, "grid found {b} below the optimum {theta_rad}");
+                prop_assert!(
+                    b >= theta_rad - 1e-9,
+                    "grid found {b} below the optimum {theta_rad}"
+                );
             }
         }
-        MinMax::Unbounded { direction, theta_limit_rad } => {
+        MinMax::Unbounded {
+            direction,
+            theta_limit_rad,
+        } => {
             if let Some(b) = bf {
-                prop_assert!(b >= theta_limit_rad - 1e-9, "grid found {b} below the limit");
+                prop_assert!(
+                    b >= theta_limit_rad - 1e-9,
+                    "grid found {b} below the limit"
+                );
             }
             // Far out in that direction the angles approach the limit from above.
             let s = direction.sign::<f64>();
@@ -202,7 +268,11 @@ fn classify(seen: &mut Seen, kind: Kind, lines: &[Line<f64>; 2], result: &MinMax
         }
     }
     if let Some(f) = feasible_interval(lines) {
-        if crossings(lines).into_iter().flatten().any(|k| !f.contains(k)) {
+        if crossings(lines)
+            .into_iter()
+            .flatten()
+            .any(|k| !f.contains(k))
+        {
             seen.root_outside_feasible_set += 1;
         }
     }
@@ -217,7 +287,9 @@ fn generator_covers_every_case_kind() {
     let mut seen = Seen::default();
     for _ in 0..4000 {
         let (kind, r, n, f) = strat.new_tree(&mut runner).unwrap().current();
-        let Ok(lines) = lines_from_geometry(r, n, f) else { continue };
+        let Ok(lines) = lines_from_geometry(r, n, f) else {
+            continue;
+        };
         let res = solve(r, n, f).unwrap();
         classify(&mut seen, kind, &lines, &res);
     }

@@ -119,7 +119,10 @@ mod tests {
             .map(|l| serde_json::from_str(l).unwrap())
             .collect();
         assert_eq!(lines.len(), 3);
-        assert!(lines[0]["error"].as_str().unwrap().starts_with("invalid input"));
+        assert!(lines[0]["error"]
+            .as_str()
+            .unwrap()
+            .starts_with("invalid input"));
         assert_eq!(lines[1]["error"], "r1 and r2 coincide: no contact line");
         assert_eq!(lines[2]["status"], "unbounded");
         assert!(lines[2]["k"].is_null());

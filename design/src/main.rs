@@ -50,10 +50,16 @@ fn main() -> ExitCode {
             print!("{HELP}");
             0
         }
-        Some("lqr") => cli_lqr::run(&mut io::stdin().lock(), &mut io::stdout(), &mut io::stderr()),
-        Some("minmax") => {
-            cli_minmax::run(&mut io::stdin().lock(), &mut io::stdout(), &mut io::stderr())
-        }
+        Some("lqr") => cli_lqr::run(
+            &mut io::stdin().lock(),
+            &mut io::stdout(),
+            &mut io::stderr(),
+        ),
+        Some("minmax") => cli_minmax::run(
+            &mut io::stdin().lock(),
+            &mut io::stdout(),
+            &mut io::stderr(),
+        ),
         Some("gains") => run_gains(&args[1..]),
         Some("survey") => run_survey(&args[1..]),
         Some(other) => {

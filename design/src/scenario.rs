@@ -260,13 +260,19 @@ fn positive(name: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(field(name, format!("must be a finite number > 0 (found {v})")))
+        Err(field(
+            name,
+            format!("must be a finite number > 0 (found {v})"),
+        ))
     }
 }
 
 fn matrix(name: &str, m: &[Vec<f64>], rows: usize, cols: usize) -> Result<(), ScenarioError> {
     if m.len() != rows {
-        return Err(field(name, format!("expected {rows} rows, found {}", m.len())));
+        return Err(field(
+            name,
+            format!("expected {rows} rows, found {}", m.len()),
+        ));
     }
     for (i, row) in m.iter().enumerate() {
         if row.len() != cols {
@@ -308,7 +314,10 @@ impl Scenario {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
         {
-            return Err(field("name", "must be non-empty, letters, digits, '-' or '_'"));
+            return Err(field(
+                "name",
+                "must be non-empty, letters, digits, '-' or '_'",
+            ));
         }
         positive("object.mass_kg", self.object.mass_kg)?;
         positive("object.inertia_kg_m2", self.object.inertia_kg_m2)?;
@@ -374,7 +383,10 @@ impl Scenario {
         ] {
             for (i, x) in v.iter().enumerate() {
                 if !(x.is_finite() && *x >= 0.0) {
-                    return Err(field(&format!("{name}[{i}]"), "must be a finite number >= 0"));
+                    return Err(field(
+                        &format!("{name}[{i}]"),
+                        "must be a finite number >= 0",
+                    ));
                 }
             }
         }
@@ -436,8 +448,11 @@ mod tests {
     use super::*;
 
     fn paper_text() -> String {
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/paper.toml"))
-            .unwrap()
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/paper.toml"
+        ))
+        .unwrap()
     }
 
     #[test]
@@ -477,8 +492,7 @@ mod tests {
 
     #[test]
     fn three_contacts_are_refused() {
-        let t = paper_text()
-            + "\n[[contacts]]\nposition_m = [0.0, 0.0]\nnormal = [1.0, 0.0]\n";
+        let t = paper_text() + "\n[[contacts]]\nposition_m = [0.0, 0.0]\nnormal = [1.0, 0.0]\n";
         let e = Scenario::parse(&t).unwrap_err().to_string();
         assert_eq!(e, "contacts: expected exactly 2 contacts, found 3");
     }

@@ -88,6 +88,9 @@ mod tests {
         let a = run(20_000, 7);
         assert_eq!(a, run(20_000, 7));
         assert_eq!(a.total, a.optimal + a.unbounded + a.infeasible);
-        assert!(a.optimal > 0 && a.unbounded > 0 && a.infeasible > 0, "{a:?}");
+        assert!(
+            a.optimal > 0 && a.unbounded > 0 && a.infeasible > 0,
+            "{a:?}"
+        );
     }
 }

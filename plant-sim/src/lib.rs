@@ -1,0 +1,10 @@
+//! # plant-sim
+//!
+//! Simulated plant for the two-finger planar grasp controller: the rigid object in its
+//! environment springs ([`dynamics`]), driven by fingertip forces through Coulomb point contacts
+//! ([`contact`]) and observed through an optional noisy, quantised sensor ([`sensor`]).
+
+pub mod contact;
+pub mod dynamics;
+pub mod run;
+pub mod sensor;

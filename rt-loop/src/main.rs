@@ -1,0 +1,135 @@
+//! `rt-loop`: the real-time controller process.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, ValueEnum};
+use grasp_core::policy::GripPolicy;
+use grasp_design::scenario::Scenario;
+use grasp_ipc::{rt, WaitMode};
+use rt_loop::control::{self, LoopConfig, LoopError};
+
+/// The real-time grasp controller. Loads and validates the scenario, designs and verifies its
+/// LQR gain (and checks it against the table grasp-core embeds), locks memory, pins to a CPU and
+/// asks for SCHED_FIFO when permitted (saying once when not), then answers each sensor sample
+/// from plant-sim with a fingertip command: U = U_ff - K (X - X_target), its equilibrating
+/// part, and the internal force of the grip policy. Ends when the plant ends the run or leaves,
+/// or on SIGINT/SIGTERM, and prints a report.
+///
+/// Start the plant with the same --run-id, in any order:
+///   rt-loop scenarios/paper.toml --run-id demo1
+///   plant-sim scenarios/paper.toml --run-id demo1 --out out/manual
+#[derive(Parser, Debug)]
+#[command(version, verbatim_doc_comment)]
+struct Args {
+    /// Scenario file (TOML).
+    scenario: PathBuf,
+    /// Run id shared with plant-sim; separates the iceoryx2 services of concurrent runs.
+    #[arg(long)]
+    run_id: String,
+    /// How to wait for sensor samples: busy-poll (lowest latency, burns a core) or event.
+    #[arg(long, value_enum, default_value_t = WaitArg::BusyPoll)]
+    wait: WaitArg,
+    /// Override the scenario's grip policy (none = LQR alone, for comparison).
+    #[arg(long, value_enum)]
+    policy: Option<PolicyArg>,
+    /// Seconds to wait for the plant to connect.
+    #[arg(long, default_value_t = 10.0)]
+    peer_timeout_s: f64,
+    /// Pin the process to this CPU.
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// SCHED_FIFO priority to ask for (1-99); 0 for none.
+    #[arg(long, default_value_t = 80)]
+    fifo: i32,
+    /// Write the report (JSON) to this file.
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum WaitArg {
+    BusyPoll,
+    Event,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum PolicyArg {
+    None,
+    PaperRule,
+    MinMax,
+    LeastSqueeze,
+}
+
+fn fail(code: u8, msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("rt-loop: error: {msg}");
+    ExitCode::from(code)
+}
+
+fn main() -> ExitCode {
+    let a = Args::parse();
+    rt::quiet_transport_logs();
+    let scenario = match Scenario::load(&a.scenario) {
+        Ok(s) => s,
+        Err(e) => return fail(2, e),
+    };
+    if !(a.peer_timeout_s.is_finite() && a.peer_timeout_s > 0.0) {
+        return fail(2, "--peer-timeout-s must be a number > 0");
+    }
+    let spec = match control::build_spec(&scenario) {
+        Ok(s) => s,
+        Err(e) => return fail(2, e),
+    };
+    let policy = match a.policy {
+        None => spec.policy,
+        Some(PolicyArg::None) => GripPolicy::None,
+        Some(PolicyArg::PaperRule) => GripPolicy::PaperRule,
+        Some(PolicyArg::MinMax) => GripPolicy::MinMax,
+        Some(PolicyArg::LeastSqueeze) => GripPolicy::LeastSqueeze,
+    };
+    let ctrl = match control::build_controller(&spec, policy) {
+        Ok(c) => c,
+        Err(e) => return fail(2, e),
+    };
+    let stop = match rt::termination_flag() {
+        Ok(f) => f,
+        Err(e) => return fail(1, format!("installing signal handlers: {e}")),
+    };
+    let cfg = LoopConfig {
+        run_id: a.run_id,
+        wait: match a.wait {
+            WaitArg::BusyPoll => WaitMode::BusyPoll,
+            WaitArg::Event => WaitMode::Event,
+        },
+        peer_timeout: Duration::from_secs_f64(a.peer_timeout_s),
+        cpu: a.cpu,
+        fifo: (a.fifo > 0).then_some(a.fifo),
+    };
+    match control::serve(&ctrl, &cfg, &stop) {
+        Ok(rep) => {
+            let json = control::report_json(&rep, policy);
+            if let Some(p) = &a.report {
+                if let Err(e) = std::fs::write(p, format!("{json:#}\n")) {
+                    return fail(1, format!("{}: {e}", p.display()));
+                }
+            }
+            eprintln!(
+                "rt-loop: {} cycles ({:?}), compute p50 {} ns, p99 {} ns, max {} ns; {}",
+                rep.cycles,
+                rep.end,
+                rep.compute_ns.value_at_quantile(0.5),
+                rep.compute_ns.value_at_quantile(0.99),
+                rep.compute_ns.max(),
+                rep.grant.summary()
+            );
+            if rep.end == control::EndReason::Signal {
+                ExitCode::from(130)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e @ LoopError::ProtocolMismatch(_)) => fail(4, e),
+        Err(e) => fail(3, e),
+    }
+}
