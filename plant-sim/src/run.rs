@@ -198,6 +198,10 @@ pub struct Outcome {
     pub saturations: u64,
     /// Sensor sample sent to command received, ns.
     pub latency_ns: Histogram<u64>,
+    /// Real time: how late each period's sensor sample went out after its deadline, ns.
+    pub wakeup_lateness_ns: Histogram<u64>,
+    /// Real time: periods whose sample went out a whole period or more after its deadline.
+    pub deadline_misses: u64,
     /// The trajectory.
     pub rows: Vec<Row>,
     /// What the OS granted.
@@ -310,6 +314,9 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
     let mut rows: Vec<Row> = Vec::with_capacity(cycles as usize + 1);
     let mut latency = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
         .map_err(|e| RunError::Output(format!("histogram: {e}")))?;
+    let mut lateness = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
+        .map_err(|e| RunError::Output(format!("histogram: {e}")))?;
+    let mut misses = 0u64;
     let mut progress = Progress {
         on: cfg.progress,
         label: cfg.label.clone(),
@@ -329,6 +336,11 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         let deadline = t0 + period_d.mul_f64(seq as f64);
         if cfg.mode == Mode::RealTime {
             sleep_until(deadline);
+            let late_by = Instant::now().saturating_duration_since(deadline);
+            let _ = lateness.record((late_by.as_nanos() as u64).max(1));
+            if late_by >= period_d {
+                misses += 1;
+            }
         }
         let state = plant.state();
         let measured = sensor.measure(&state, &mut rng);
@@ -418,6 +430,8 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         contact_losses: c.total_contact_losses(),
         saturations: c.total_saturations(),
         latency_ns: latency,
+        wakeup_lateness_ns: lateness,
+        deadline_misses: misses,
         rows,
         grant,
     })
@@ -478,6 +492,14 @@ pub fn summary_json(cfg: &RunConfig, o: &Outcome) -> serde_json::Value {
         "latency_us": {
             "p50": us(0.5), "p99": us(0.99), "p999": us(0.999),
             "max": h.max() as f64 / 1000.0, "samples": h.len(),
+        },
+        "deadline_misses": o.deadline_misses,
+        "wakeup_lateness_us": {
+            "p50": o.wakeup_lateness_ns.value_at_quantile(0.5) as f64 / 1000.0,
+            "p99": o.wakeup_lateness_ns.value_at_quantile(0.99) as f64 / 1000.0,
+            "p999": o.wakeup_lateness_ns.value_at_quantile(0.999) as f64 / 1000.0,
+            "max": o.wakeup_lateness_ns.max() as f64 / 1000.0,
+            "samples": o.wakeup_lateness_ns.len(),
         },
         "rt": {
             "memory_locked": o.grant.memory_locked,
