@@ -16,9 +16,11 @@
 //! * [`GripPolicy::None`]: no internal force (LQR alone), for comparison.
 //!
 //! **Default: [`GripPolicy::LeastSqueeze`].** On random grasps the exact min-max is unbounded in
-//! a large share of cases (every grasp whose contact line lies inside both friction cones has its
-//! infimum at infinite squeeze; `grasp-design survey` measures the share, see the README), so the
-//! pure min-max would drive the grip to its force limit exactly when the grasp is easiest. The
+//! a large share of cases: `grasp-design survey --count 1000000` (contact points in a 0.2 m
+//! square, normals uniform in angle, forces uniform in [-5, 5] N, seed 1) finds 49.95% optimal,
+//! 24.93% unbounded and 25.11% infeasible, so a third of the feasible grasps have their infimum
+//! only at infinite squeeze. The pure min-max would drive the grip to its force limit exactly
+//! when the grasp is easiest (the contact line inside both friction cones). The
 //! least squeeze keeps a stated friction margin with the smallest force, which is what protects a
 //! fragile object, and falls back to the min-max when the margin cannot be met.
 //! The paper scenario runs the exact min-max, as the paper does.

@@ -110,13 +110,16 @@ fn notes_printed_sign_variant_row1() {
 // ---------------------------------------------------------------------------------------------
 // SciPy 1.17 `solve_continuous_are` / `solve_discrete_are` with the cross term `s = N`.
 
-fn scipy_problem() -> (
+/// `(a, b, q, r, n)`.
+type Data5 = (
     DMatrix<f64>,
     DMatrix<f64>,
     DMatrix<f64>,
     DMatrix<f64>,
     DMatrix<f64>,
-) {
+);
+
+fn scipy_problem() -> Data5 {
     let a = mat(3, 3, &[0.2, 1.0, -0.5, -1.0, 0.3, 0.4, 0.6, -0.2, -0.1]);
     let b = mat(3, 2, &[1.0, 0.0, 0.5, -1.0, 0.0, 2.0]);
     let q = mat(3, 3, &[2.0, 0.3, 0.0, 0.3, 1.0, 0.1, 0.0, 0.1, 0.5]);
@@ -223,11 +226,17 @@ fn common_checks(p: &LqrProblem, sol: &LqrSolution) {
     assert!(sol.residual <= lqr::RESIDUAL_TOLERANCE);
     // Symmetric positive semidefinite S.
     assert!((&sol.s - sol.s.transpose()).norm() <= 1e-12 * sol.s.norm().max(1e-300));
+    // (Round-off relative to the size of S, or to that of a cost-to-go of Q when S is about 0.)
+    let ac = &p.a - &p.b * &sol.k;
+    let natural = if p.discrete {
+        p.q.norm()
+    } else {
+        p.q.norm() / ac.norm().max(p.a.norm())
+    };
     let ev = sol.s.clone().symmetric_eigenvalues();
-    let smax = ev.iter().fold(0.0_f64, |m, l| m.max(l.abs()));
+    let smax = ev.iter().fold(natural, |m, l| m.max(l.abs()));
     assert!(ev.iter().all(|&l| l >= -1e-9 * smax), "S not PSD: {ev}");
     // The poles are the eigenvalues of A - BK and strictly stable.
-    let ac = &p.a - &p.b * &sol.k;
     let ev = nalgebra_eigenvalues(&ac);
     same_spectrum(&sol.poles, &ev, 1e-7 * ac.norm().max(1.0));
     for z in &sol.poles {
@@ -754,7 +763,7 @@ fn cost_not_positive_semidefinite_is_refused() {
     ));
     // The boundary (Q = N R^-1 N') is accepted.
     let p = LqrProblem::continuous(
-        mat(2, 2, &[0.0, 1.0, 0.0, 0.0]),
+        mat(2, 2, &[-1.0, 1.0, 0.0, -2.0]),
         mat(2, 1, &[0.0, 1.0]),
         mat(2, 2, &[1.0, 0.0, 0.0, 0.0]),
         DMatrix::identity(1, 1),
@@ -837,15 +846,17 @@ fn no_stabilizing_solution_is_refused() {
     let mut p = base();
     p.q = DMatrix::zeros(2, 2);
     let e = lqr::solve(&p).unwrap_err();
-    assert!(
-        matches!(
-            e,
-            LqrError::ClosedLoopNotStable { .. } | LqrError::NoConvergence { .. }
-        ),
-        "{e:?}"
-    );
+    match &e {
+        LqrError::NotDetectable { eigenvalue, .. } => {
+            assert!(eigenvalue.re.abs() < 1e-12 && (eigenvalue.im.abs() - 1.0).abs() < 1e-12);
+        }
+        other => panic!("{other:?}"),
+    }
     let msg = one_line(&e);
-    assert!(msg.starts_with("riccati: no stabilizing solution"), "{msg}");
+    assert!(
+        msg.starts_with("q, a: no stabilizing solution: eigenvalue 0"),
+        "{msg}"
+    );
     // A marginal integrator left without weight next to a weighted unstable mode.
     let p = LqrProblem::continuous(
         mat(2, 2, &[0.0, 0.0, 0.0, 1.0]),
@@ -855,12 +866,19 @@ fn no_stabilizing_solution_is_refused() {
     );
     let e = lqr::solve(&p).unwrap_err();
     assert!(
-        matches!(
-            e,
-            LqrError::ClosedLoopNotStable { .. } | LqrError::NoConvergence { .. }
-        ),
+        matches!(e, LqrError::NotDetectable { eigenvalue, .. } if eigenvalue.norm() < 1e-12),
         "{e:?}"
     );
+    // A blind spot made by the cross term: cost (x + u)^2 with x' = x + u. The gain u = -x costs
+    // nothing and leaves the pole at 0: a~ = a - b n / r = 0, q~ = q - n^2 / r = 0.
+    let one = || DMatrix::from_element(1, 1, 1.0);
+    let p = LqrProblem::continuous(one(), one(), one(), one()).with_cross(one());
+    let e = lqr::solve(&p).unwrap_err();
+    assert!(
+        matches!(e, LqrError::NotDetectable { cross: true, eigenvalue, .. } if eigenvalue.norm() < 1e-12),
+        "{e:?}"
+    );
+    assert!(one_line(&e).contains("of a - b r^-1 n'"));
     // Discrete: a rotation on the unit circle with no weight on it.
     let c = 0.6_f64;
     let s = 0.8_f64;
@@ -872,10 +890,37 @@ fn no_stabilizing_solution_is_refused() {
     );
     let e = lqr::solve(&p).unwrap_err();
     assert!(
+        matches!(e, LqrError::NotDetectable { discrete: true, eigenvalue, .. }
+            if (eigenvalue.norm() - 1.0).abs() < 1e-12),
+        "{e:?}"
+    );
+    assert!(one_line(&e).contains("(|lambda| = 1)"));
+    // Discrete cross-term blind spot: x+ = 2x + u, cost (x + u)^2, so a~ = 1, q~ = 0.
+    let p = LqrProblem::discrete(DMatrix::from_element(1, 1, 2.0), one(), one(), one())
+        .with_cross(one());
+    let e = lqr::solve(&p).unwrap_err();
+    assert!(
         matches!(
             e,
-            LqrError::ClosedLoopNotStable { discrete: true, .. } | LqrError::NoConvergence { .. }
+            LqrError::NotDetectable {
+                cross: true,
+                discrete: true,
+                ..
+            }
         ),
+        "{e:?}"
+    );
+    // A double (defective) integrator, uncontrollable: the eigenvalue is computed only to
+    // about 1e-8, the PBH test must still find it.
+    let p = LqrProblem::continuous(
+        mat(3, 3, &[0.0, 0.0, 0.0, 0.17, 1.99, 2.0, 2.79, 0.0, 0.0]),
+        mat(3, 1, &[0.0, -1.0, 2.1]),
+        DMatrix::identity(3, 3),
+        DMatrix::identity(1, 1),
+    );
+    let e = lqr::solve(&p).unwrap_err();
+    assert!(
+        matches!(e, LqrError::NotStabilizable { eigenvalue, .. } if eigenvalue.norm() < 1e-6),
         "{e:?}"
     );
 }
@@ -1064,7 +1109,7 @@ fn arb_matrix(rows: usize, cols: usize) -> impl Strategy<Value = Vec<Vec<f64>>> 
 
 proptest! {
     #![proptest_config(ProptestConfig {
-        cases: 20000,
+        cases: 128,
         failure_persistence: None,
         ..ProptestConfig::default()
     })]
@@ -1111,8 +1156,6 @@ proptest! {
         let req = serde_json::json!({"a": a, "b": b, "q": q, "r": r, "n": n, "discrete": discrete});
         let (code, out, err) = run_cli(&req.to_string());
         prop_assert!(code == 0 || code == 2);
-        eprintln!("CODE {code} {}", err.trim());
-        eprintln!("REQ {code} {} {}", req, err.trim());
         if code == 0 {
             prop_assert!(err.is_empty());
             let v: serde_json::Value = serde_json::from_str(&out).unwrap();

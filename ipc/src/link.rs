@@ -550,9 +550,13 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
             if let Some(listener) = &self.listener {
                 // Sample, peer-left and peer-dead events all just wake us up; the loop then
                 // looks at the subscriber and the peer's port count.
-                listener
-                    .timed_wait(|_| {}, slice)
-                    .map_err(TransportError::Wait)?;
+                match listener.timed_wait(|_| {}, slice) {
+                    Ok(_) => {}
+                    // A signal (SIGINT, SIGTERM) cut the wait short: hand control back so the
+                    // caller can look at its termination flag.
+                    Err(ListenerWaitError::InterruptSignal) => return Ok(None),
+                    Err(e) => return Err(TransportError::Wait(e).into()),
+                }
             }
         }
     }
