@@ -29,7 +29,9 @@
 //! the maximum is one monotone angle and its least value lies at an end of the piece. An end is
 //! either a cut point, a finite end of `F`, or `k -> +-infinity`. At a finite end of `F` some
 //! `c_i + k d_i -> 0+` and `theta_i -> 90 degrees`, while every interior point has both angles
-//! below 90 degrees: a finite end is never the minimum. A zero `z_i` is the minimum only when the
+//! below 90 degrees: a finite end is never the minimum. (The one exception is an end where the
+//! whole force `P_i` vanishes; then `a_i + k b_i` and `c_i + k d_i` share their root, `s_i` is
+//! constant on `F`, and the plateau rule below applies.) A zero `z_i` is the minimum only when the
 //! other angle is not larger there; if it is smaller, `theta_i` alone is the maximum and has its
 //! minimum 0 there, so both are 0: a crossing. Hence the infimum is attained at a crossing of
 //! eq 12 (where both angles are equal) or is only approached as `|k| -> infinity`, where

@@ -11,7 +11,9 @@
 //! [`solve`] first checks the data and refuses, with a typed [`LqrError`], anything for which a
 //! stabilizing solution cannot be trusted: wrong shapes, empty or non-finite matrices, `R` not
 //! symmetric positive definite, `Q` not symmetric, `[Q N; N' R]` not positive semidefinite,
-//! `(A, B)` not stabilizable (a PBH rank test on every unstable or marginal eigenvalue of `A`),
+//! `(A, B)` not stabilizable (a PBH rank test on every unstable or marginal eigenvalue of `A`,
+//! and on the mean of each cluster of close eigenvalues, since a defective eigenvalue is computed
+//! only to about `sqrt(eps)`),
 //! or a mode on the stability boundary that the cost does not see (PBH on `(Q~^1/2, A~)`, see
 //! below; no stabilizing solution exists then).
 //!
@@ -20,8 +22,8 @@
 //!    `[Q N; N' R]` is), `G = B R^-1 B'`; the equation for `S` becomes one without cross term.
 //! 2. DARE: the structure-preserving doubling algorithm (SDA) on `(A~, G, Q~)`. CARE: a Cayley
 //!    transform of the Hamiltonian pencil turns the CARE into the same doubling form, then SDA.
-//!    Doubling converges quadratically whenever a stabilizing solution exists, needs no ordered
-//!    Schur form and keeps `S` symmetric.
+//!    Doubling converges quadratically when `(A~, B)` is stabilizable and `(Q~, A~)` detectable,
+//!    needs no ordered Schur form and keeps `S` symmetric.
 //! 3. Up to a few Newton steps on the original data (Kleinman for the CARE, Hewer for the DARE),
 //!    each a Lyapunov or Stein equation solved by Bartels-Stewart on a complex Schur form; a step
 //!    is kept only if it lowers the residual and starts from a stabilizing gain.
@@ -35,6 +37,13 @@
 //!    (with a relative margin of [`STABILITY_MARGIN`]), the relative Riccati residual is below
 //!    [`RESIDUAL_TOLERANCE`] and `S` is symmetric positive semidefinite. Otherwise an error is
 //!    returned, never a doubtful gain.
+//!
+//! Limits: all dense O(n^3) steps, meant for small systems (the grasp model has n = 6, m = 4).
+//! Extremely ill-conditioned problems (e.g. n of 15 or more with a single, weakly acting input,
+//! where `S` reaches 1e11) are refused with [`LqrError::ClosedLoopNotStable`],
+//! [`LqrError::NoConvergence`] or [`LqrError::ResidualTooLarge`]; a Schur-method solver returns
+//! a gain for them whose relative residual is typically 1e-7 to 1e-4, which the verification
+//! here would refuse as well.
 
 mod lyapunov;
 mod schur;
@@ -225,11 +234,11 @@ pub enum LqrError {
         /// The matrix whose decomposition failed.
         matrix: &'static str,
     },
-    /// The doubling iteration did not converge (or overflowed): the Riccati equation has no
-    /// stabilizing solution, typically because `(q, a)` has an unobservable mode on the stability
-    /// boundary.
+    /// The doubling or the Newton iteration did not converge (or overflowed). After the checks
+    /// a stabilizing solution exists in exact arithmetic, so this means the problem is too
+    /// ill-conditioned, or within round-off of losing stabilizability or detectability.
     NoConvergence {
-        /// Doubling steps taken.
+        /// Steps taken.
         iterations: usize,
     },
     /// A matrix that must be invertible in the solver was singular.
@@ -237,8 +246,10 @@ pub enum LqrError {
         /// Which one, e.g. `"r + b'sb"`.
         what: &'static str,
     },
-    /// The computed closed loop is not strictly stable: no stabilizing solution exists (typically
-    /// `(q, a)` is not detectable on the stability boundary). The least stable pole is named.
+    /// The computed closed loop is not strictly stable (see [`STABILITY_MARGIN`]); the least
+    /// stable pole is named. After the checks this means the problem is too ill-conditioned
+    /// (e.g. very weakly controllable), or within round-off of losing stabilizability or
+    /// detectability.
     ClosedLoopNotStable {
         /// The least stable eigenvalue of `a - b k`.
         pole: Complex<f64>,
@@ -390,14 +401,16 @@ impl fmt::Display for LqrError {
             }
             Self::NoConvergence { iterations } => write!(
                 f,
-                "riccati: no stabilizing solution: the doubling iteration did not converge in \
-                 {iterations} steps (is (q, a) detectable on the stability boundary?)"
+                "riccati: no verified stabilizing solution: the iteration did not converge in \
+                 {iterations} steps (ill-conditioned problem, or nearly not stabilizable or \
+                 not detectable)"
             ),
             Self::Singular { what } => write!(f, "riccati: singular matrix {what}"),
             Self::ClosedLoopNotStable { pole, discrete } => write!(
                 f,
-                "riccati: no stabilizing solution: closed-loop pole {} of a - b k is not strictly \
-                 stable ({}; is (q, a) detectable on the stability boundary?)",
+                "riccati: no verified stabilizing solution: closed-loop pole {} of a - b k is not \
+                 strictly stable ({}; ill-conditioned problem, or nearly not stabilizable or not \
+                 detectable)",
                 cnum(*pole),
                 if *discrete {
                     format!("|z| = {}", num(pole.norm()))
@@ -689,16 +702,71 @@ fn on_boundary(z: Complex<f64>, discrete: bool, scale: f64) -> bool {
     }
 }
 
+/// Relative distance below which eigenvalues are grouped when choosing PBH test points.
+const CLUSTER_TOLERANCE: f64 = 1e-4;
+
+/// Test points for PBH tests: the eigenvalues selected by `keep`, preceded by the mean of every
+/// cluster of nearby eigenvalues (within `CLUSTER_TOLERANCE * scale`) whose mean or one of whose
+/// members is selected. A defective eigenvalue (Jordan block of size k) is computed only to about `eps^(1/k)`,
+/// and so is the PBH singular value at the computed points; the mean of its cluster is accurate
+/// to round-off. At a point that is not an eigenvalue the PBH matrix has full rank, so the extra
+/// points cannot create false refusals.
+fn pbh_points(ev: &[C64], scale: f64, keep: impl Fn(C64) -> bool) -> Vec<C64> {
+    let tol = CLUSTER_TOLERANCE * scale;
+    let mut cluster_of: Vec<usize> = (0..ev.len()).collect();
+    // Single linkage, O(n^2) unions (n is small).
+    for i in 0..ev.len() {
+        for j in (i + 1)..ev.len() {
+            if (ev[i] - ev[j]).norm() <= tol {
+                let (ci, cj) = (cluster_of[i], cluster_of[j]);
+                if ci != cj {
+                    for c in cluster_of.iter_mut() {
+                        if *c == cj {
+                            *c = ci;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut points = Vec::new();
+    let mut seen = Vec::new();
+    for i in 0..ev.len() {
+        let c = cluster_of[i];
+        if seen.contains(&c) {
+            continue;
+        }
+        seen.push(c);
+        let members: Vec<C64> = (0..ev.len())
+            .filter(|&j| cluster_of[j] == c)
+            .map(|j| ev[j])
+            .collect();
+        if members.len() > 1 {
+            let mut mean = members.iter().sum::<C64>() / members.len() as f64;
+            if mean.im.abs() <= 1e-12 * scale.max(mean.norm()) {
+                mean.im = 0.0;
+            }
+            if keep(mean) || members.iter().any(|&z| keep(z)) {
+                points.push(mean);
+            }
+        }
+    }
+    let mut last: Option<C64> = None;
+    for &z in ev {
+        if keep(z) && last != Some(z) {
+            points.push(z);
+        }
+        last = Some(z);
+    }
+    points
+}
+
 /// PBH test on every eigenvalue of `a` that is not strictly stable.
 fn check_stabilizable(d: &Data) -> Result<(), LqrError> {
     let ev = schur::eigenvalues_real(&d.a).ok_or(LqrError::Eigen { matrix: "a" })?;
     let na = d.a.norm();
-    let mut last: Option<C64> = None;
-    for lam in ev {
-        if strictly_stable(lam, d.discrete, na) || last == Some(lam) {
-            continue;
-        }
-        last = Some(lam);
+    let points = pbh_points(&ev, na, |z| !strictly_stable(z, d.discrete, na));
+    for lam in points {
         let sigma_min = pbh_sigma(&d.a, &d.b, lam, false, "[a - lambda i, b]")?;
         if sigma_min <= PBH_TOLERANCE {
             return Err(LqrError::NotStabilizable {
@@ -721,12 +789,11 @@ fn check_boundary_detectable(d: &Data) -> Result<(), LqrError> {
     })?;
     let scale = d.a_t.norm();
     let mut root: Option<DMatrix<f64>> = None;
-    let mut last: Option<C64> = None;
-    for lam in ev {
-        if !on_boundary(lam, d.discrete, scale) || last == Some(lam) {
+    let points = pbh_points(&ev, scale, |z| on_boundary(z, d.discrete, scale));
+    for lam in points {
+        if !on_boundary(lam, d.discrete, scale) {
             continue;
         }
-        last = Some(lam);
         let c = match &root {
             Some(c) => c.clone(),
             None => {
@@ -819,7 +886,8 @@ fn doubling(d: &Data, delta: f64) -> Result<DMatrix<f64>, LqrError> {
 }
 
 /// The regularization for the fallback path: a weight `delta` of the size the problem suggests
-/// (`||Q~||`, or by dimensions `||A||^2 / ||G||` resp. `1 / ||G||`), times `1e-4`.
+/// (`||Q||`, or when that is zero by dimensions `||A||^2 / ||G||` resp. `1 / ||G||` with
+/// `||G|| ~ ||B||^2 / ||R||`), times `1e-4`.
 fn fallback_delta(d: &Data) -> f64 {
     let g = d.b.norm().powi(2) / d.r.norm().max(f64::MIN_POSITIVE);
     let base = if d.q.norm() > 0.0 {
@@ -840,7 +908,8 @@ fn fallback_delta(d: &Data) -> f64 {
     }
 }
 
-/// The stabilizing gain and closed-loop poles for `s`, or the least stable pole as an error.
+/// The gain for `s` if it is stabilizing; otherwise the least stable closed-loop pole as an
+/// error.
 fn stabilizing_gain(d: &Data, s: &DMatrix<f64>) -> Result<DMatrix<f64>, LqrError> {
     let (k, _) = gain(d, s).ok_or(LqrError::Singular {
         what: if d.discrete { "r + b'sb" } else { "r" },
@@ -996,7 +1065,14 @@ fn verify(d: &Data, s: DMatrix<f64>) -> Result<LqrSolution, LqrError> {
     }
     let ev_s = sym_eigenvalues("s", &s)?;
     let smin = ev_s[0];
-    let sscale = ev_s.iter().fold(0.0_f64, |m, l| m.max(l.abs()));
+    // Scale: the size of S itself, or (when S is about zero) the size a cost-to-go of Q has:
+    // ||Q|| (discrete) or ||Q|| / ||A - BK|| (continuous).
+    let natural = if d.discrete {
+        d.q.norm()
+    } else {
+        d.q.norm() / ac.norm().max(d.a.norm()).max(f64::MIN_POSITIVE)
+    };
+    let sscale = ev_s.iter().fold(natural, |m, l| m.max(l.abs()));
     if smin < -SEMIDEFINITE_TOLERANCE * sscale {
         return Err(LqrError::SolutionNotPositiveSemidefinite {
             min_eigenvalue: smin,
@@ -1083,11 +1159,14 @@ mod tests {
         );
         let e = solve(&p).unwrap_err();
         assert!(
-            matches!(
-                e,
-                LqrError::ClosedLoopNotStable { .. } | LqrError::NoConvergence { .. }
-            ),
-            "{e}"
+            matches!(e, LqrError::NotDetectable { eigenvalue, discrete: false, cross: false, .. }
+                if eigenvalue == Complex::new(0.0, 0.0)),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "q, a: no stabilizing solution: eigenvalue 0 of a (Re = 0) is unobservable from q \
+             (smallest singular value of [a - lambda i; q^1/2] is 0)"
         );
         // Discrete analogue: A = 1, Q = 0.
         let p = LqrProblem::discrete(
@@ -1098,12 +1177,50 @@ mod tests {
         );
         let e = solve(&p).unwrap_err();
         assert!(
-            matches!(
-                e,
-                LqrError::ClosedLoopNotStable { .. } | LqrError::NoConvergence { .. }
-            ),
-            "{e}"
+            matches!(e, LqrError::NotDetectable { discrete: true, .. }),
+            "{e:?}"
         );
+        // Even past the checks, verification refuses the non-stabilizing S = 0 ...
+        let p = LqrProblem::continuous(
+            DMatrix::zeros(1, 1),
+            DMatrix::identity(1, 1),
+            DMatrix::zeros(1, 1),
+            DMatrix::identity(1, 1),
+        );
+        let d = checked(&p).unwrap();
+        let s0 = doubling(&d, 0.0).unwrap();
+        assert!(matches!(
+            verify(&d, s0),
+            Err(LqrError::ClosedLoopNotStable { .. })
+        ));
+        // ... and the Newton fallback does not converge to a stabilizing answer.
+        let s1 = doubling(&d, fallback_delta(&d)).unwrap();
+        assert!(matches!(
+            newton(&d, s1),
+            Err(LqrError::NoConvergence { .. })
+        ));
+    }
+
+    #[test]
+    fn verification_refuses_a_wrong_solution() {
+        let p = LqrProblem::continuous(
+            m(2, 2, &[0.0, 1.0, 0.0, 0.0]),
+            m(2, 1, &[0.0, 1.0]),
+            DMatrix::identity(2, 2),
+            DMatrix::identity(1, 1),
+        );
+        let d = checked(&p).unwrap();
+        let good = solve(&p).unwrap().s;
+        // Stabilizing but not a solution.
+        let e = verify(&d, &good * 1.01).unwrap_err();
+        assert!(matches!(e, LqrError::ResidualTooLarge { .. }), "{e:?}");
+        assert!(e.to_string().starts_with("riccati: relative residual"));
+        // Not stabilizing.
+        let e = verify(&d, DMatrix::zeros(2, 2)).unwrap_err();
+        assert!(matches!(e, LqrError::ClosedLoopNotStable { .. }), "{e:?}");
+        // Not finite.
+        let e = verify(&d, DMatrix::from_element(2, 2, f64::NAN)).unwrap_err();
+        assert!(matches!(e, LqrError::ResidualTooLarge { .. }), "{e:?}");
     }
 
     #[test]

@@ -40,6 +40,12 @@ pub struct Scenario {
     /// Plant simulator options.
     #[serde(default)]
     pub plant: PlantSection,
+    /// rt-loop's sensor watchdog and sample screening (all optional).
+    #[serde(default)]
+    pub watchdog: WatchdogSection,
+    /// Fault injection in plant-sim (optional; none by default).
+    #[serde(default)]
+    pub faults: FaultsSection,
 }
 
 /// `[object]`
@@ -204,6 +210,308 @@ impl Default for PlantSection {
             command_timeout_periods: 3,
             on_command_timeout: TimeoutAction::Hold,
         }
+    }
+}
+
+/// `CommandSample::flags` bit that rt-loop sets on its safe-hold commands (sensor stale or
+/// sample refused): the command carries no feedback, it freezes the last command's equilibrating
+/// part and the last feasible squeeze. plant-sim (real time) accepts such a command, whatever
+/// sample it names, as a sign that the controller is alive and asks to hold. Kept here, in the
+/// crate both processes share, so that both sides use the same bit.
+pub const SAFE_HOLD_FLAG: u8 = 1 << 0;
+
+/// `[watchdog]` (all optional): how rt-loop screens sensor samples and when it calls the sensor
+/// stale. The defaults suit the paper scenario with a wide margin (its run stays within 0.45 m
+/// of the target, 2.8 m/s, 0.15 rad and 0.9 rad/s).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WatchdogSection {
+    /// The sensor is stale after this many control periods without a fresh, valid sample, or
+    /// after this many refused samples in a row. rt-loop then switches to the safe hold.
+    pub stale_after_periods: u32,
+    /// A sample with `|x - x_target|` or `|y - y_target|` above this is refused, m.
+    pub max_position_error_m: f64,
+    /// A sample with `|phi - phi_target|` above this is refused, rad.
+    pub max_angle_error_rad: f64,
+    /// A sample with `|vx|` or `|vy|` above this is refused, m/s.
+    pub max_speed_m_s: f64,
+    /// A sample with `|omega|` above this is refused, rad/s.
+    pub max_angular_speed_rad_s: f64,
+    /// While the sensor is stale, rt-loop asks every this many periods whether the plant
+    /// process is still alive (the check reads iceoryx2's node files and allocates).
+    pub liveness_check_periods: u32,
+}
+
+impl Default for WatchdogSection {
+    fn default() -> Self {
+        Self {
+            stale_after_periods: 3,
+            max_position_error_m: 2.0,
+            max_angle_error_rad: 1.5,
+            max_speed_m_s: 20.0,
+            max_angular_speed_rad_s: 50.0,
+            liveness_check_periods: 10,
+        }
+    }
+}
+
+/// `[faults]` (all optional): faults plant-sim injects into its own sensor samples and
+/// actuators, from a seeded generator of their own (the sensor noise is not disturbed).
+///
+/// ```toml
+/// [faults]
+/// seed = 7
+/// inject = ["drop:0.01", "nan:0.001", "freeze:1.0-1.2", "stuck:2.0-2.1", "delay:0.001:2"]
+/// ```
+///
+/// See [`FaultSpec`] for the grammar of one entry.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultsSection {
+    /// Seed of the fault generator (0 is a valid seed).
+    pub seed: u64,
+    /// The faults, one [`FaultSpec`] each.
+    pub inject: Vec<String>,
+}
+
+impl FaultsSection {
+    /// The parsed faults (validated by [`Scenario::validate`]).
+    pub fn specs(&self) -> Result<Vec<FaultSpec>, ScenarioError> {
+        self.inject
+            .iter()
+            .enumerate()
+            .map(|(i, t)| FaultSpec::parse(t).map_err(|r| field(&format!("faults.inject[{i}]"), r)))
+            .collect()
+    }
+}
+
+/// The kind of an injected fault.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum FaultKind {
+    /// `drop`: the sensor sample is not sent.
+    Drop,
+    /// `nan`: one state component of the sensor sample is replaced by NaN.
+    Nan,
+    /// `dup`: the sensor sample is sent twice.
+    Duplicate,
+    /// `delay`: the sensor sample is held back and sent after the samples of the next
+    /// `periods` periods (so it arrives out of order).
+    Delay,
+    /// `freeze`: the sensor repeats its last measurement, value and time stamp.
+    Freeze,
+    /// `stuck`: the actuators keep the force they had when the fault began and ignore commands.
+    Stuck,
+}
+
+impl FaultKind {
+    /// The name in fault specs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Drop => "drop",
+            Self::Nan => "nan",
+            Self::Duplicate => "dup",
+            Self::Delay => "delay",
+            Self::Freeze => "freeze",
+            Self::Stuck => "stuck",
+        }
+    }
+
+    /// Every kind, in the order reports list them.
+    pub const ALL: [FaultKind; 6] = [
+        Self::Drop,
+        Self::Nan,
+        Self::Duplicate,
+        Self::Delay,
+        Self::Freeze,
+        Self::Stuck,
+    ];
+}
+
+/// When an injected fault acts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FaultWhen {
+    /// At each period, independently, with this probability (0 to 1).
+    Probability(f64),
+    /// Over the simulated time window `[from_s, to_s)`, repeated every `every_s` seconds when
+    /// given.
+    Window {
+        /// Start, s of simulated time.
+        from_s: f64,
+        /// End (exclusive), s.
+        to_s: f64,
+        /// Repetition period, s (greater than the window's length).
+        every_s: Option<f64>,
+    },
+}
+
+impl FaultWhen {
+    /// Whether a window is active at simulated time `t_s` (always false for a probability).
+    pub fn window_active(&self, t_s: f64) -> bool {
+        match *self {
+            Self::Probability(_) => false,
+            Self::Window {
+                from_s,
+                to_s,
+                every_s,
+            } => {
+                if t_s < from_s {
+                    return false;
+                }
+                let len = to_s - from_s;
+                let rel = match every_s {
+                    Some(e) => (t_s - from_s) % e,
+                    None => t_s - from_s,
+                };
+                rel < len
+            }
+        }
+    }
+}
+
+/// One injected fault: `KIND:WHEN[:PERIODS]`.
+///
+/// * `KIND`: `drop`, `nan`, `dup`, `delay`, `freeze` or `stuck` ([`FaultKind`]).
+/// * `WHEN`: a probability per period `P` (0 to 1; `drop`, `nan`, `dup`, `delay` only), or a
+///   window of simulated time `T0-T1` in seconds, optionally repeated: `T0-T1/EVERY`.
+/// * `PERIODS`: for `delay` only, how many periods the sample is held back (1 to 1000,
+///   default 1).
+///
+/// Examples: `drop:0.01`, `nan:0.001`, `dup:0.001`, `delay:0.001:2`, `drop:1.0-1.05`,
+/// `freeze:1.0-1.2`, `stuck:2.0-2.1`, `freeze:5-5.2/30` (0.2 s every 30 s from 5 s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FaultSpec {
+    /// What happens.
+    pub kind: FaultKind,
+    /// When.
+    pub when: FaultWhen,
+    /// `delay` only: periods the sample is held back (1 otherwise).
+    pub periods: u32,
+}
+
+impl FaultSpec {
+    /// Parses one spec; the error says what is wrong.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut parts = text.trim().split(':');
+        let kind_txt = parts.next().unwrap_or_default();
+        let kind = FaultKind::ALL
+            .into_iter()
+            .find(|k| k.name() == kind_txt)
+            .ok_or_else(|| {
+                format!(
+                    "{text:?}: unknown fault kind {kind_txt:?} (expected drop, nan, dup, delay, freeze or stuck)"
+                )
+            })?;
+        let when_txt = parts.next().ok_or_else(|| {
+            format!("{text:?}: expected KIND:WHEN, e.g. drop:0.01 or freeze:1.0-1.2")
+        })?;
+        let periods_txt = parts.next();
+        if parts.next().is_some() {
+            return Err(format!("{text:?}: too many ':' fields"));
+        }
+        let num = |t: &str, what: &str| -> Result<f64, String> {
+            t.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("{text:?}: {what} {t:?} is not a finite number"))
+        };
+        let when = if let Some((range, every)) = split_window(when_txt) {
+            let (a, b) = range;
+            let from_s = num(a, "window start")?;
+            let to_s = num(b, "window end")?;
+            if !(from_s >= 0.0 && to_s > from_s) {
+                return Err(format!(
+                    "{text:?}: the window must satisfy 0 <= T0 < T1 (found {from_s}-{to_s})"
+                ));
+            }
+            let every_s = match every {
+                Some(e) => {
+                    let e = num(e, "repetition period")?;
+                    if e <= to_s - from_s {
+                        return Err(format!(
+                            "{text:?}: the repetition period {e} s must be longer than the window ({} s)",
+                            to_s - from_s
+                        ));
+                    }
+                    Some(e)
+                }
+                None => None,
+            };
+            FaultWhen::Window {
+                from_s,
+                to_s,
+                every_s,
+            }
+        } else {
+            let p = num(when_txt, "probability")?;
+            if !(0.0..=1.0).contains(&p) {
+                return Err(format!(
+                    "{text:?}: the probability must be 0 to 1 (found {p})"
+                ));
+            }
+            if matches!(kind, FaultKind::Freeze | FaultKind::Stuck) {
+                return Err(format!(
+                    "{text:?}: {} takes a time window T0-T1, not a probability",
+                    kind.name()
+                ));
+            }
+            FaultWhen::Probability(p)
+        };
+        let periods = match periods_txt {
+            None => 1,
+            Some(t) if kind == FaultKind::Delay => match t.trim().parse::<u32>() {
+                Ok(n) if (1..=1000).contains(&n) => n,
+                _ => {
+                    return Err(format!(
+                        "{text:?}: the delay must be 1 to 1000 periods (found {t:?})"
+                    ))
+                }
+            },
+            Some(_) => {
+                return Err(format!(
+                    "{text:?}: only delay takes a third field (periods)"
+                ))
+            }
+        };
+        Ok(Self {
+            kind,
+            when,
+            periods,
+        })
+    }
+}
+
+/// Splits `T0-T1[/EVERY]` into its parts; `None` when the text is not a window.
+fn split_window(t: &str) -> Option<((&str, &str), Option<&str>)> {
+    let (range, every) = match t.split_once('/') {
+        Some((r, e)) => (r, Some(e)),
+        None => (t, None),
+    };
+    // A leading '-' would be a negative number, not a range.
+    let dash = range.get(1..)?.find('-')? + 1;
+    Some(((range.get(..dash)?, range.get(dash + 1..)?), every))
+}
+
+impl std::fmt::Display for FaultSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:", self.kind.name())?;
+        match self.when {
+            FaultWhen::Probability(p) => write!(f, "{p}")?,
+            FaultWhen::Window {
+                from_s,
+                to_s,
+                every_s,
+            } => {
+                write!(f, "{from_s}-{to_s}")?;
+                if let Some(e) = every_s {
+                    write!(f, "/{e}")?;
+                }
+            }
+        }
+        if self.kind == FaultKind::Delay && self.periods != 1 {
+            write!(f, ":{}", self.periods)?;
+        }
+        Ok(())
     }
 }
 
@@ -396,6 +704,57 @@ impl Scenario {
         if p.command_timeout_periods == 0 {
             return Err(field("plant.command_timeout_periods", "must be at least 1"));
         }
+        let w = &self.watchdog;
+        if w.stale_after_periods == 0 || w.stale_after_periods > 100_000 {
+            return Err(field("watchdog.stale_after_periods", "must be 1 to 100000"));
+        }
+        if w.liveness_check_periods == 0 || w.liveness_check_periods > 1_000_000 {
+            return Err(field(
+                "watchdog.liveness_check_periods",
+                "must be 1 to 1000000",
+            ));
+        }
+        positive("watchdog.max_position_error_m", w.max_position_error_m)?;
+        positive("watchdog.max_angle_error_rad", w.max_angle_error_rad)?;
+        positive("watchdog.max_speed_m_s", w.max_speed_m_s)?;
+        positive(
+            "watchdog.max_angular_speed_rad_s",
+            w.max_angular_speed_rad_s,
+        )?;
+        for (name, bound, value) in [
+            (
+                "watchdog.max_position_error_m",
+                w.max_position_error_m,
+                (self.run.initial_state[0] - self.run.target[0])
+                    .abs()
+                    .max((self.run.initial_state[2] - self.run.target[2]).abs()),
+            ),
+            (
+                "watchdog.max_angle_error_rad",
+                w.max_angle_error_rad,
+                (self.run.initial_state[4] - self.run.target[4]).abs(),
+            ),
+            (
+                "watchdog.max_speed_m_s",
+                w.max_speed_m_s,
+                self.run.initial_state[1]
+                    .abs()
+                    .max(self.run.initial_state[3].abs()),
+            ),
+            (
+                "watchdog.max_angular_speed_rad_s",
+                w.max_angular_speed_rad_s,
+                self.run.initial_state[5].abs(),
+            ),
+        ] {
+            if value >= bound {
+                return Err(field(
+                    name,
+                    format!("{bound} would refuse the run's own initial state ({value})"),
+                ));
+            }
+        }
+        self.faults.specs()?;
         self.model().map_err(|e| field("contacts", e.to_string()))?;
         Ok(())
     }
@@ -471,14 +830,14 @@ mod tests {
 
     #[test]
     fn syntax_error_has_line_and_column() {
-        let t = paper_text().replace("mu = ", "mu = = ");
+        let t = paper_text().replace("\nmu = 1.3\n", "\nmu = = 1.3\n");
         let e = Scenario::parse(&t).unwrap_err().to_string();
         assert!(e.contains("line") && e.contains("column"), "{e}");
     }
 
     #[test]
     fn unknown_key_is_refused_by_name() {
-        let t = paper_text().replace("mu = ", "muu = 1.0\nmu = ");
+        let t = paper_text().replace("\nmu = 1.3\n", "\nmuu = 1.0\nmu = 1.3\n");
         let e = Scenario::parse(&t).unwrap_err().to_string();
         assert!(e.contains("muu"), "{e}");
     }
@@ -488,6 +847,97 @@ mod tests {
         let t = paper_text().replacen("[1.0, 0.0, 0.0, 0.0]", "[1.0, 0.0, 0.0]", 1);
         let e = Scenario::parse(&t).unwrap_err().to_string();
         assert!(e.starts_with("lqr.r[0]: expected 4 columns"), "{e}");
+    }
+
+    #[test]
+    fn watchdog_and_faults_default_when_absent() {
+        let s = Scenario::parse(&paper_text()).unwrap();
+        assert_eq!(s.watchdog, WatchdogSection::default());
+        assert_eq!(s.watchdog.stale_after_periods, 3);
+        assert!(s.faults.inject.is_empty());
+        assert!(s.faults.specs().unwrap().is_empty());
+    }
+
+    #[test]
+    fn watchdog_fields_are_read_and_bad_ones_named() {
+        let t = paper_text() + "\n[watchdog]\nstale_after_periods = 5\nmax_speed_m_s = 3.0\n";
+        let s = Scenario::parse(&t).unwrap();
+        assert_eq!(s.watchdog.stale_after_periods, 5);
+        assert_eq!(s.watchdog.max_speed_m_s, 3.0);
+        assert_eq!(s.watchdog.max_position_error_m, 2.0);
+        let t = paper_text() + "\n[watchdog]\nstale_after_periods = 0\n";
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert!(e.starts_with("watchdog.stale_after_periods: "), "{e}");
+        let t = paper_text() + "\n[watchdog]\nmax_angle_error_rad = -1.0\n";
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert!(e.starts_with("watchdog.max_angle_error_rad: "), "{e}");
+        // A bound that refuses the run's own start is refused by name.
+        let t = paper_text() + "\n[watchdog]\nmax_position_error_m = 0.1\n";
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert!(e.starts_with("watchdog.max_position_error_m: "), "{e}");
+        let t = paper_text() + "\n[watchdog]\nstale_periods = 3\n";
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert!(e.contains("stale_periods"), "{e}");
+    }
+
+    #[test]
+    fn faults_are_parsed_and_bad_ones_named_by_index() {
+        let t = paper_text()
+            + "\n[faults]\nseed = 9\ninject = [\"drop:0.01\", \"freeze:1.0-1.2\", \"delay:0.5:3\", \"stuck:2-2.1/10\"]\n";
+        let s = Scenario::parse(&t).unwrap();
+        assert_eq!(s.faults.seed, 9);
+        let f = s.faults.specs().unwrap();
+        assert_eq!(f[0].kind, FaultKind::Drop);
+        assert_eq!(f[0].when, FaultWhen::Probability(0.01));
+        assert_eq!(
+            f[1].when,
+            FaultWhen::Window {
+                from_s: 1.0,
+                to_s: 1.2,
+                every_s: None
+            }
+        );
+        assert_eq!((f[2].kind, f[2].periods), (FaultKind::Delay, 3));
+        assert!(f[3].when.window_active(12.05));
+        assert!(!f[3].when.window_active(12.15));
+        assert!(!f[3].when.window_active(1.99));
+        let t = paper_text() + "\n[faults]\ninject = [\"drop:0.01\", \"freeze:0.5\"]\n";
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert!(e.starts_with("faults.inject[1]: "), "{e}");
+        assert!(e.contains("time window"), "{e}");
+    }
+
+    #[test]
+    fn fault_specs_refuse_bad_text_and_round_trip() {
+        for bad in [
+            "",
+            "drop",
+            "drip:0.1",
+            "drop:1.5",
+            "drop:-0.1",
+            "drop:nan",
+            "freeze:1.2-1.0",
+            "freeze:1-2/0.5",
+            "dup:0.1:2",
+            "delay:0.1:0",
+            "delay:0.1:x",
+            "drop:0.1:1:1",
+            "stuck:-1-2",
+        ] {
+            assert!(FaultSpec::parse(bad).is_err(), "{bad:?} was accepted");
+        }
+        for good in [
+            "drop:0.01",
+            "nan:0.001",
+            "dup:1",
+            "delay:0.25:4",
+            "freeze:1-1.2",
+            "stuck:2-2.5/30",
+            "drop:0-0.05",
+        ] {
+            let f = FaultSpec::parse(good).unwrap();
+            assert_eq!(FaultSpec::parse(&f.to_string()).unwrap(), f, "{good}");
+        }
     }
 
     #[test]

@@ -46,17 +46,29 @@ fn paper_gain_matches_the_notes_reference() {
 }
 
 #[test]
-fn discrete_design_is_stable_at_the_control_rate() {
+fn discrete_design_is_stable_and_tends_to_the_continuous_gain() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let text = std::fs::read_to_string(root.join("scenarios/paper.toml"))
+    let base = std::fs::read_to_string(root.join("scenarios/paper.toml"))
         .unwrap()
         .replace("design = \"continuous\"", "design = \"discrete\"");
-    let s = Scenario::parse(&text).unwrap();
-    let d = gains::design(&s).unwrap();
-    assert!(d.solution.poles.iter().all(|p| p.norm() < 1.0));
-    // At 1 kHz the discrete gain is close to the continuous one.
     let c = gains::design(&Scenario::load(&root.join("scenarios/paper.toml")).unwrap()).unwrap();
-    for (a, b) in d.gain.iter().flatten().zip(c.gain.iter().flatten()) {
-        assert!((a - b).abs() < 0.05, "{a} vs {b}");
+    let mut last = f64::INFINITY;
+    for rate in ["1000.0", "10000.0", "100000.0"] {
+        let text = base.replace("rate_hz = 1000.0", &format!("rate_hz = {rate}"));
+        let s = Scenario::parse(&text).unwrap();
+        let d = gains::design(&s).unwrap();
+        assert!(d.solution.poles.iter().all(|p| p.norm() < 1.0));
+        let diff = d
+            .gain
+            .iter()
+            .flatten()
+            .zip(c.gain.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        // The ZOH discrete gain differs from the continuous one by O(T): about 0.15 at 1 kHz
+        // (scipy.linalg.solve_discrete_are on the same discretisation agrees), 0.015 at 10 kHz.
+        assert!(diff < last / 5.0, "rate {rate}: {diff} after {last}");
+        last = diff;
     }
+    assert!(last < 0.005, "{last}");
 }

@@ -159,7 +159,7 @@ pub(crate) fn schur(a: DMatrix<C64>) -> Option<ComplexSchur> {
         if total > max_total {
             return None;
         }
-        let mu = if iter % 10 == 0 {
+        let mu = if iter.is_multiple_of(10) {
             // Exceptional shift: breaks the cycles that a Wilkinson shift can fall into.
             let mut e = h[(hi, hi - 1)].norm();
             if hi >= l + 2 {
