@@ -89,6 +89,19 @@ impl<T: Real> Line<T> {
         }
     }
 
+    /// [`pseudo_angle`] at k: orders like the friction angle.
+    #[inline]
+    pub fn key(&self, k: T) -> T {
+        pseudo_angle((self.a + k * self.b).abs(), self.c + k * self.d)
+    }
+
+    /// [`pseudo_angle`] of the limit as k -> +infinity (`positive`) or -infinity.
+    #[inline]
+    pub fn limit_key(&self, positive: bool) -> T {
+        let d = if positive { self.d } else { -self.d };
+        pseudo_angle(self.b.abs(), d)
+    }
+
     /// Friction angle at k, radians in [0, pi].
     #[inline]
     pub fn angle(&self, k: T) -> T {
@@ -291,60 +304,114 @@ fn probe<T: Real>(f: &Interval<T>) -> T {
     }
 }
 
-/// The exact min-max over k on prepared lines (see the module doc).
-pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
+/// What the search over k finds, without the angles (see [`solve_lines`] for those).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Search<T> {
+    /// The minimum is attained at this finite k.
+    Optimal(T),
+    /// The infimum is approached only as k grows without bound in this direction.
+    Unbounded(Direction),
+    /// No k makes both fingers push.
+    Infeasible,
+}
+
+/// The exact min-max search over k on prepared lines (see the module doc).
+///
+/// Candidates are compared by [`pseudo_angle`], which orders friction angles exactly as the
+/// angles themselves, so no arctangent is evaluated here: the controller step computes the
+/// angles of the chosen k only.
+pub fn search<T: Real>(lines: &[Line<T>; 2]) -> Search<T> {
     let Some(f) = feasible_interval(lines) else {
-        return MinMax::Infeasible;
+        return Search::Infeasible;
     };
     let cross = crossings(lines);
     let zeros = [zero_of(&lines[0]), zero_of(&lines[1]), Some(probe(&f))];
-    let mut best: Option<(T, T, [T; 2])> = None;
+    let mut best: Option<(T, T)> = None;
     for k in cross.into_iter().chain(zeros).flatten() {
         if !k.is_finite() || !f.contains(k) {
             continue;
         }
-        let (v, t) = objective(lines, k);
-        if best.is_none_or(|(_, bv, _)| v < bv) {
-            best = Some((k, v, t));
+        let v = lines[0].key(k).max(lines[1].key(k));
+        if best.is_none_or(|(_, bv)| v < bv) {
+            best = Some((k, v));
         }
     }
     let mut limit: Option<(Direction, T)> = None;
     if f.hi.is_none() {
-        let v = lines[0].limit_angle(true).max(lines[1].limit_angle(true));
+        let v = lines[0].limit_key(true).max(lines[1].limit_key(true));
         limit = Some((Direction::Positive, v));
     }
     if f.lo.is_none() {
-        let v = lines[0].limit_angle(false).max(lines[1].limit_angle(false));
+        let v = lines[0].limit_key(false).max(lines[1].limit_key(false));
         if limit.is_none_or(|(_, lv)| v < lv) {
             limit = Some((Direction::Negative, v));
         }
     }
     match (best, limit) {
-        (Some((k, v, t)), Some((dir, lv))) => {
+        (Some((k, v)), Some((dir, lv))) => {
             if lv < v - T::tie_tolerance() * v.max(T::one()) {
-                MinMax::Unbounded {
-                    direction: dir,
-                    theta_limit_rad: lv,
-                }
+                Search::Unbounded(dir)
             } else {
-                MinMax::Optimal {
-                    k,
-                    theta_rad: v,
-                    thetas_rad: t,
-                }
+                Search::Optimal(k)
             }
         }
-        (Some((k, v, t)), None) => MinMax::Optimal {
-            k,
-            theta_rad: v,
-            thetas_rad: t,
-        },
-        (None, Some((dir, lv))) => MinMax::Unbounded {
-            direction: dir,
-            theta_limit_rad: lv,
-        },
+        (Some((k, _)), None) => Search::Optimal(k),
+        (None, Some((dir, _))) => Search::Unbounded(dir),
         // The probe always lies inside a non-empty F; kept for completeness.
-        (None, None) => MinMax::Infeasible,
+        (None, None) => Search::Infeasible,
+    }
+}
+
+/// The exact min-max over k on prepared lines, with the angles (see the module doc).
+pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
+    match search(lines) {
+        Search::Optimal(k) => {
+            let (theta_rad, thetas_rad) = objective(lines, k);
+            MinMax::Optimal {
+                k,
+                theta_rad,
+                thetas_rad,
+            }
+        }
+        Search::Unbounded(direction) => {
+            let pos = direction == Direction::Positive;
+            MinMax::Unbounded {
+                direction,
+                theta_limit_rad: lines[0].limit_angle(pos).max(lines[1].limit_angle(pos)),
+            }
+        }
+        Search::Infeasible => MinMax::Infeasible,
+    }
+}
+
+/// A number that orders friction angles exactly as the angles do, without an arctangent.
+///
+/// With `|t| = |P| sin theta` and `n = |P| cos theta` for theta in [0, pi]:
+/// `|t| / (|t| + n)` for `n >= 0` (0 to 1 as theta goes from 0 to 90 degrees) and
+/// `2 - |t| / (|t| - n)` for `n < 0` (1 to 2 as theta goes on to 180 degrees). Both pieces are
+/// strictly increasing in theta and meet at 1. A zero force gets 2, the worst.
+///
+/// ```
+/// use grasp_core::minmax::pseudo_angle;
+/// let a: f64 = pseudo_angle(1.0, 3.0); // 18.4 degrees
+/// let b: f64 = pseudo_angle(1.0, 1.0); // 45 degrees
+/// let c: f64 = pseudo_angle(1.0, -1.0); // 135 degrees
+/// assert!(a < b && b < c);
+/// assert_eq!(b, 0.5);
+/// assert_eq!(c, 1.5);
+/// ```
+#[inline]
+pub fn pseudo_angle<T: Real>(t_abs: T, n: T) -> T {
+    let zero = T::zero();
+    if n >= zero {
+        let d = t_abs + n;
+        if d > zero {
+            t_abs / d
+        } else {
+            T::c(2.0)
+        }
+    } else {
+        T::c(2.0) - t_abs / (t_abs - n)
     }
 }
 

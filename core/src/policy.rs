@@ -25,7 +25,7 @@
 //! fragile object, and falls back to the min-max when the margin cannot be met.
 //! The paper scenario runs the exact min-max, as the paper does.
 
-use crate::minmax::{crossings, feasible_interval, solve_lines, Line, MinMax};
+use crate::minmax::{crossings, feasible_interval, search, Line, Search};
 use crate::real::Real;
 
 /// How k is chosen.
@@ -164,14 +164,14 @@ fn paper_rule<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
 }
 
 fn min_max_k<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
-    match solve_lines(lines) {
-        MinMax::Optimal { k, .. } => (k, KSource::Crossing),
+    match search(lines) {
+        Search::Optimal(k) => (k, KSource::Crossing),
         // The infimum lies at infinity: ask for an infinite k and let the force limit (reported
         // as force-limited) bring it back.
-        MinMax::Unbounded { direction, .. } => {
+        Search::Unbounded(direction) => {
             (direction.sign::<T>() * T::c(f64::INFINITY), KSource::Limit)
         }
-        MinMax::Infeasible => (T::zero(), KSource::Infeasible),
+        Search::Infeasible => (T::zero(), KSource::Infeasible),
     }
 }
 

@@ -308,3 +308,25 @@ fn coincident_contacts_are_an_error_not_a_result() {
     let r = [[0.01, 0.02], [0.01, 0.02]];
     assert!(solve(r, [[0.0, 1.0]; 2], [[1.0, 1.0]; 2]).is_err());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(20000))]
+    /// The pseudo-angle the search compares orders angles exactly as atan2 does.
+    #[test]
+    fn pseudo_angle_orders_like_the_angle(
+        a in -std::f64::consts::PI..std::f64::consts::PI,
+        b in -std::f64::consts::PI..std::f64::consts::PI,
+        ra in 1e-3f64..1e3,
+        rb in 1e-3f64..1e3,
+    ) {
+        use grasp_core::minmax::pseudo_angle;
+        let (ta, na) = ((ra * a.sin()).abs(), ra * a.cos());
+        let (tb, nb) = ((rb * b.sin()).abs(), rb * b.cos());
+        let (xa, xb) = (ta.atan2(na), tb.atan2(nb));
+        let (pa, pb) = (pseudo_angle(ta, na), pseudo_angle(tb, nb));
+        if (xa - xb).abs() > 1e-9 {
+            prop_assert_eq!(xa < xb, pa < pb, "angles {} {} pseudo {} {}", xa, xb, pa, pb);
+        }
+        prop_assert!((0.0..=2.0).contains(&pa));
+    }
+}
