@@ -175,25 +175,29 @@ impl<T: Real> Controller<T> {
         let model = spec.model::<T>()?;
         let grasp = Grasp::new(&model)?;
         let mut gain = [[T::zero(); 6]; 4];
+        // Every number is converted first and checked in T: a value too large for f32 becomes
+        // infinite and is refused, and no f64 arithmetic runs on a single-precision target.
         for (dst, src) in gain.iter_mut().zip(spec.gain.iter()) {
             for (d, s) in dst.iter_mut().zip(src.iter()) {
-                if !s.is_finite() {
+                *d = T::c(*s);
+                if !d.is_finite() {
                     return Err(ConfigError::Field("gain"));
                 }
-                *d = T::c(*s);
             }
         }
         let mut target = [T::zero(); 6];
         for (d, s) in target.iter_mut().zip(spec.target.iter()) {
-            if !s.is_finite() {
+            *d = T::c(*s);
+            if !d.is_finite() {
                 return Err(ConfigError::Field("target"));
             }
-            *d = T::c(*s);
         }
-        if !(spec.margin_rad.is_finite() && spec.margin_rad >= 0.0) {
+        let margin = T::c(spec.margin_rad);
+        if !(margin.is_finite() && margin >= T::zero()) {
             return Err(ConfigError::Field("grip.margin_deg"));
         }
-        if !(spec.max_grip_force_n.is_finite() && spec.max_grip_force_n > 0.0) {
+        let max_force = T::c(spec.max_grip_force_n);
+        if !(max_force.is_finite() && max_force > T::zero()) {
             return Err(ConfigError::Field("grip.max_force_n"));
         }
         // Holding wrench at the target pose, in the object frame at the target angle.
@@ -211,8 +215,8 @@ impl<T: Real> Controller<T> {
             policy,
             limits: GripLimits {
                 mu: model.mu,
-                margin_rad: T::c(spec.margin_rad),
-                max_grip_force_n: T::c(spec.max_grip_force_n),
+                margin_rad: margin,
+                max_grip_force_n: max_force,
             },
         })
     }

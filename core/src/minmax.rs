@@ -251,15 +251,15 @@ pub fn quadratic_roots<T: Real>(q2: T, q1: T, q0: T) -> [Option<T>; 2] {
         }
         return [Some(-q0 / q1), None];
     }
-    let disc = q1 * q1 - T::c(4.0) * q2 * q0;
+    let disc = q1 * q1 - T::FOUR * q2 * q0;
     if disc < zero {
         return [None, None];
     }
     let sq = disc.sqrt();
     let q = if q1 >= zero {
-        -(q1 + sq) / T::c(2.0)
+        -(q1 + sq) / T::TWO
     } else {
-        -(q1 - sq) / T::c(2.0)
+        -(q1 - sq) / T::TWO
     };
     if q == zero {
         // q1 = 0 and disc = 0, hence q0 = 0: a double root at 0.
@@ -297,7 +297,7 @@ pub fn objective<T: Real>(lines: &[Line<T>; 2], k: T) -> (T, [T; 2]) {
 fn probe<T: Real>(f: &Interval<T>) -> T {
     let one = T::one();
     match (f.lo, f.hi) {
-        (Some(l), Some(h)) => l + (h - l) / T::c(2.0),
+        (Some(l), Some(h)) => l + (h - l) / T::TWO,
         (Some(l), None) => l + l.abs().max(one),
         (None, Some(h)) => h - h.abs().max(one),
         (None, None) => T::zero(),
@@ -408,10 +408,10 @@ pub fn pseudo_angle<T: Real>(t_abs: T, n: T) -> T {
         if d > zero {
             t_abs / d
         } else {
-            T::c(2.0)
+            T::TWO
         }
     } else {
-        T::c(2.0) - t_abs / (t_abs - n)
+        T::TWO - t_abs / (t_abs - n)
     }
 }
 

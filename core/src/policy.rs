@@ -168,9 +168,7 @@ fn min_max_k<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
         Search::Optimal(k) => (k, KSource::Crossing),
         // The infimum lies at infinity: ask for an infinite k and let the force limit (reported
         // as force-limited) bring it back.
-        Search::Unbounded(direction) => {
-            (direction.sign::<T>() * T::c(f64::INFINITY), KSource::Limit)
-        }
+        Search::Unbounded(direction) => (direction.sign::<T>() * T::INFINITY, KSource::Limit),
         Search::Infeasible => (T::zero(), KSource::Infeasible),
     }
 }

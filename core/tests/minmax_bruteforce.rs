@@ -330,3 +330,22 @@ proptest! {
         prop_assert!((0.0..=2.0).contains(&pa));
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(50000))]
+    /// The integer-only conversions agree with the hardware's, bit for bit.
+    #[test]
+    fn soft_conversions_match_as_casts(bits in any::<u64>(), small in any::<u32>()) {
+        use grasp_core::real::{f32_to_f64, f64_to_f32};
+        let x = f64::from_bits(bits);
+        let (a, b) = (f64_to_f32(x), x as f32);
+        prop_assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{x:e}: {a:e} vs {b:e}");
+        // Values in the f32 range, where rounding matters most.
+        let y = f64::from(f32::from_bits(small)) * (1.0 + f64::from(small % 1000) * 1e-9);
+        let (c, d) = (f64_to_f32(y), y as f32);
+        prop_assert!(c.to_bits() == d.to_bits() || (c.is_nan() && d.is_nan()), "{y:e}: {c:e} vs {d:e}");
+        let z = f32::from_bits(small);
+        let (e, g) = (f32_to_f64(z), f64::from(z));
+        prop_assert!(e.to_bits() == g.to_bits() || (e.is_nan() && g.is_nan()), "{z:e}");
+    }
+}
