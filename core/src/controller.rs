@@ -18,7 +18,7 @@
 use crate::grasp::Grasp;
 use crate::minmax::Line;
 use crate::model::{Contact, GraspModel, ModelError, Object};
-use crate::policy::{GripLimits, GripPolicy, GripStatus, KSource};
+use crate::policy::{GripLimits, GripPolicy, GripStatus, KSource, PreparedLimits};
 use crate::real::{rotate, Real};
 
 /// Everything the controller needs, in `f64` constants: what the host generates from a scenario.
@@ -161,7 +161,7 @@ pub struct Controller<T> {
     u_ff: [T; 4],
     grasp: Grasp<T>,
     policy: GripPolicy,
-    limits: GripLimits<T>,
+    limits: PreparedLimits<T>,
 }
 
 impl<T: Real> Controller<T> {
@@ -213,11 +213,11 @@ impl<T: Real> Controller<T> {
             u_ff: [p1[0], p1[1], p2[0], p2[1]],
             grasp,
             policy,
-            limits: GripLimits {
+            limits: PreparedLimits::new(&GripLimits {
                 mu: model.mu,
                 margin_rad: margin,
                 max_grip_force_n: max_force,
-            },
+            }),
         })
     }
 
@@ -238,10 +238,15 @@ impl<T: Real> Controller<T> {
 
     /// One controller step for the measured state `[x, x', y, y', phi, phi']`.
     pub fn step(&self, state: &[T; 6]) -> Result<ControlOutput<T>, StepError> {
-        for (index, v) in state.iter().enumerate() {
-            if !v.is_finite() {
-                return Err(StepError::NonFiniteState { index });
+        // One check of the sum (NaN and infinities propagate into it); the index only on failure.
+        let total = state.iter().fold(T::zero(), |a, v| a + *v);
+        if !total.is_finite() {
+            let index = state.iter().position(|v| !v.is_finite()).unwrap_or(0);
+            if state.iter().all(|v| v.is_finite()) {
+                // Finite entries whose sum overflowed: far out of any range.
+                return Err(StepError::NonFiniteOutput);
             }
+            return Err(StepError::NonFiniteState { index });
         }
         // LQR command about the target.
         let mut u = self.u_ff;
@@ -265,7 +270,7 @@ impl<T: Real> Controller<T> {
         ];
         let zero = T::zero();
         let theta_before_rad = [lines[0].angle(zero), lines[1].angle(zero)];
-        let d = self.policy.decide(&lines, &self.limits);
+        let d = self.policy.decide_prepared(&lines, &self.limits);
         let p = self.grasp.with_internal(fe, d.k_n);
         let back = |x: T, y: T| rotate([x, y], sin, cos);
         let (p1, p2) = (back(p[0], p[1]), back(p[2], p[3]));
@@ -280,15 +285,14 @@ impl<T: Real> Controller<T> {
             status: d.status,
             force_limited: d.force_limited,
         };
-        let finite = out
+        // The angles are finite whenever the forces are; NaN and infinities propagate into the
+        // sum, and a sum that overflows from finite forces is refused too (far out of range).
+        let total = out
             .forces_n
             .iter()
             .chain(out.equilibrating_n.iter())
-            .chain(out.theta_rad.iter())
-            .chain(out.theta_before_rad.iter())
-            .all(|v| v.is_finite())
-            && out.k_n.is_finite();
-        if finite {
+            .fold(out.k_n, |a, v| a + *v);
+        if total.is_finite() {
             Ok(out)
         } else {
             Err(StepError::NonFiniteOutput)

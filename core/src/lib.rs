@@ -46,6 +46,8 @@
     )
 )]
 
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+mod arm_fpu;
 pub mod controller;
 pub mod friction;
 pub mod gains;

@@ -40,7 +40,8 @@
 //! ([`MinMax::Unbounded`]), as happens in an antipodal grasp, where the infimum is 0 degrees at
 //! infinite squeeze.
 //!
-//! Degenerate cases are handled by the same candidate search: a quadratic whose leading
+//! The search therefore evaluates only the crossings (and the probe below); the zeros serve the
+//! argument, not the search. Degenerate cases are handled by the same candidate search: a quadratic whose leading
 //! coefficient vanishes is solved as linear (or has no root when constant); a negative
 //! discriminant gives no crossing; roots outside `F` are dropped; when an angle is constant on
 //! `F` (a plateau, for instance with zero wrench, where every `k` in `F` is optimal) one interior
@@ -255,7 +256,7 @@ pub fn quadratic_roots<T: Real>(q2: T, q1: T, q0: T) -> [Option<T>; 2] {
     if disc < zero {
         return [None, None];
     }
-    let sq = disc.sqrt();
+    let sq = disc.root();
     let q = if q1 >= zero {
         -(q1 + sq) / T::TWO
     } else {
@@ -325,9 +326,8 @@ pub fn search<T: Real>(lines: &[Line<T>; 2]) -> Search<T> {
         return Search::Infeasible;
     };
     let cross = crossings(lines);
-    let zeros = [zero_of(&lines[0]), zero_of(&lines[1]), Some(probe(&f))];
     let mut best: Option<(T, T)> = None;
-    for k in cross.into_iter().chain(zeros).flatten() {
+    for k in cross.into_iter().chain([Some(probe(&f))]).flatten() {
         if !k.is_finite() || !f.contains(k) {
             continue;
         }
@@ -412,14 +412,6 @@ pub fn pseudo_angle<T: Real>(t_abs: T, n: T) -> T {
         }
     } else {
         T::TWO - t_abs / (t_abs - n)
-    }
-}
-
-fn zero_of<T: Real>(l: &Line<T>) -> Option<T> {
-    if l.b != T::zero() {
-        Some(-l.a / l.b)
-    } else {
-        None
     }
 }
 

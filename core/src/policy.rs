@@ -100,9 +100,42 @@ pub struct GripDecision<T> {
     pub force_limited: bool,
 }
 
+/// The grip limits with what every step needs computed once: the friction coefficient, the
+/// force limit, and the tangent of the least-squeeze angle `atan(mu) - margin`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PreparedLimits<T> {
+    /// Coulomb friction coefficient.
+    pub mu: T,
+    /// The largest internal force magnitude |k|, N.
+    pub max_grip_force_n: T,
+    /// `tan(atan(mu) - margin)`, `None` when the margin leaves no cone.
+    pub margin_tan: Option<T>,
+}
+
+impl<T: Real> PreparedLimits<T> {
+    /// Computes the derived values (one arctangent and one tangent).
+    pub fn new(limits: &GripLimits<T>) -> Self {
+        let alpha = limits.mu.atan() - limits.margin_rad;
+        Self {
+            mu: limits.mu,
+            max_grip_force_n: limits.max_grip_force_n,
+            margin_tan: (alpha > T::zero()).then(|| alpha.tan()),
+        }
+    }
+}
+
 impl GripPolicy {
     /// Chooses k for the two fingers' lines (object frame, from the equilibrating forces).
     pub fn decide<T: Real>(self, lines: &[Line<T>; 2], limits: &GripLimits<T>) -> GripDecision<T> {
+        self.decide_prepared(lines, &PreparedLimits::new(limits))
+    }
+
+    /// [`Self::decide`] with the limits prepared once (what the controller step uses).
+    pub fn decide_prepared<T: Real>(
+        self,
+        lines: &[Line<T>; 2],
+        limits: &PreparedLimits<T>,
+    ) -> GripDecision<T> {
         let (k, source) = match self {
             Self::None => (T::zero(), KSource::Zero),
             Self::PaperRule => paper_rule(lines),
@@ -115,7 +148,7 @@ impl GripPolicy {
 
 fn finish<T: Real>(
     lines: &[Line<T>; 2],
-    limits: &GripLimits<T>,
+    limits: &PreparedLimits<T>,
     k: T,
     source: KSource,
 ) -> GripDecision<T> {
@@ -128,11 +161,17 @@ fn finish<T: Real>(
         (k, false)
     };
     let theta = [lines[0].angle(k), lines[1].angle(k)];
-    let cone = limits.mu.atan();
-    let pushing = lines[0].normal(k) > T::zero() && lines[1].normal(k) > T::zero();
+    // theta <= atan(mu) exactly when |t.P| <= mu n.P: no arctangent needed for the status.
+    let mut pushing = true;
+    let mut inside = true;
+    for l in lines {
+        let n = l.normal(k);
+        pushing &= n > T::zero();
+        inside &= (l.a + k * l.b).abs() <= limits.mu * n;
+    }
     let status = if !pushing {
         GripStatus::Pulling
-    } else if theta[0] <= cone && theta[1] <= cone {
+    } else if inside {
         GripStatus::Held
     } else {
         GripStatus::SlipRisk
@@ -198,10 +237,8 @@ fn margin_interval<T: Real>(lines: &[Line<T>; 2], tau: T, max: T) -> Option<(T, 
     }
 }
 
-fn least_squeeze<T: Real>(lines: &[Line<T>; 2], limits: &GripLimits<T>) -> (T, KSource) {
-    let alpha = limits.mu.atan() - limits.margin_rad;
-    if alpha > T::zero() {
-        let tau = alpha.tan();
+fn least_squeeze<T: Real>(lines: &[Line<T>; 2], limits: &PreparedLimits<T>) -> (T, KSource) {
+    if let Some(tau) = limits.margin_tan {
         if let Some((lo, hi)) = margin_interval(lines, tau, limits.max_grip_force_n) {
             // The admissible set also needs both normals strictly positive; with tau > 0 the
             // bounds imply c + k d >= 0, equal to 0 only where the force vanishes.

@@ -19,6 +19,9 @@ pub trait Real: RealField + Copy {
     fn to_f64(self) -> f64;
     /// A tolerance a few hundred ulps wide around 1, used to tell ties from real improvements.
     fn tie_tolerance() -> Self;
+    /// The correctly rounded square root: the FPU's `vsqrt.f32` on a hard-float Arm target,
+    /// libm's (also correctly rounded, so the results agree bit for bit) elsewhere.
+    fn root(self) -> Self;
 }
 
 impl Real for f32 {
@@ -37,6 +40,19 @@ impl Real for f32 {
     fn tie_tolerance() -> Self {
         64.0 * f32::EPSILON
     }
+    #[inline]
+    fn root(self) -> Self {
+        sqrt_f32(self)
+    }
+}
+
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+use crate::arm_fpu::sqrt_f32;
+
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+#[inline(always)]
+fn sqrt_f32(x: f32) -> f32 {
+    libm::sqrtf(x)
 }
 
 impl Real for f64 {
@@ -54,6 +70,10 @@ impl Real for f64 {
     #[inline]
     fn tie_tolerance() -> Self {
         64.0 * f64::EPSILON
+    }
+    #[inline]
+    fn root(self) -> Self {
+        libm::sqrt(self)
     }
 }
 
@@ -78,7 +98,7 @@ pub fn rotate<T: Real>(v: [T; 2], sin: T, cos: T) -> [T; 2] {
 /// Euclidean norm of a plane vector.
 #[inline]
 pub fn norm<T: Real>(v: [T; 2]) -> T {
-    (v[0] * v[0] + v[1] * v[1]).sqrt()
+    (v[0] * v[0] + v[1] * v[1]).root()
 }
 
 /// `x > 0`, false for NaN: `!is_positive(x)` reads "zero, negative or not a number".
