@@ -202,7 +202,7 @@ impl<T: Real> Controller<T> {
         }
         // Holding wrench at the target pose, in the object frame at the target angle.
         let w = model.holding_wrench([target[0], target[2], target[4]]);
-        let (s, c) = target[4].sin_cos();
+        let (s, c) = target[4].sin_cos_native();
         let f = rotate([w[0], w[1]], -s, c);
         let ff_obj = grasp.min_norm_forces([f[0], f[1], w[2]]);
         let p1 = rotate([ff_obj[0], ff_obj[1]], s, c);
@@ -259,7 +259,7 @@ impl<T: Real> Controller<T> {
         }
         // Into the object frame, where the geometry is constant.
         let [_, _, _, _, phi, _] = *state;
-        let (sin, cos) = phi.sin_cos();
+        let (sin, cos) = phi.sin_cos_native();
         let a = rotate([u[0], u[1]], -sin, cos);
         let b = rotate([u[2], u[3]], -sin, cos);
         let fe = self.grasp.equilibrating([a[0], a[1], b[0], b[1]]);

@@ -35,7 +35,7 @@ pub fn components<T: Real>(n: [T; 2], p: [T; 2]) -> Components<T> {
 /// ```
 #[inline]
 pub fn angle_rad<T: Real>(tangential: T, normal: T) -> T {
-    tangential.abs().atan2(normal)
+    tangential.abs().atan2_native(normal)
 }
 
 /// Friction angle in radians of the force `p` at a contact with inward unit normal `n`.

@@ -50,7 +50,7 @@
 //! `|k| = 1 N` in the squeezing direction), otherwise `k = 0`.
 
 use crate::friction::angle_rad;
-use crate::real::{dot, is_positive, norm, perp, Real};
+use crate::real::{dot, is_positive, max, min, norm, perp, Real};
 
 /// The affine components of one finger's force in k: tangential `a + k b`, normal `c + k d`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -132,7 +132,7 @@ impl<T: Real> Line<T> {
     #[inline]
     pub fn limit_angle(&self, positive: bool) -> T {
         let d = if positive { self.d } else { -self.d };
-        self.b.abs().atan2(d)
+        self.b.abs().atan2_native(d)
     }
 }
 
@@ -226,10 +226,10 @@ pub fn feasible_interval<T: Real>(lines: &[Line<T>; 2]) -> Option<Interval<T>> {
     for l in lines {
         if l.d > T::zero() {
             let b = -l.c / l.d;
-            lo = Some(lo.map_or(b, |v| v.max(b)));
+            lo = Some(lo.map_or(b, |v| max(v, b)));
         } else if l.d < T::zero() {
             let b = -l.c / l.d;
-            hi = Some(hi.map_or(b, |v| v.min(b)));
+            hi = Some(hi.map_or(b, |v| min(v, b)));
         } else if !is_positive(l.c) {
             return None;
         }
@@ -292,15 +292,15 @@ pub fn crossings<T: Real>(lines: &[Line<T>; 2]) -> [Option<T>; 4] {
 #[inline]
 pub fn objective<T: Real>(lines: &[Line<T>; 2], k: T) -> (T, [T; 2]) {
     let t = [lines[0].angle(k), lines[1].angle(k)];
-    (t[0].max(t[1]), t)
+    (max(t[0], t[1]), t)
 }
 
 fn probe<T: Real>(f: &Interval<T>) -> T {
     let one = T::one();
     match (f.lo, f.hi) {
         (Some(l), Some(h)) => l + (h - l) / T::TWO,
-        (Some(l), None) => l + l.abs().max(one),
-        (None, Some(h)) => h - h.abs().max(one),
+        (Some(l), None) => l + max(l.abs(), one),
+        (None, Some(h)) => h - max(h.abs(), one),
         (None, None) => T::zero(),
     }
 }
@@ -325,31 +325,40 @@ pub fn search<T: Real>(lines: &[Line<T>; 2]) -> Search<T> {
     let Some(f) = feasible_interval(lines) else {
         return Search::Infeasible;
     };
-    let cross = crossings(lines);
+    // Open ends as infinities: `lo < k < hi` also refuses infinite and NaN candidates.
+    let (lo, hi) = (f.lo.unwrap_or(-T::INFINITY), f.hi.unwrap_or(T::INFINITY));
+    let consider = |k: T, best: Option<(T, T)>| {
+        if lo < k && k < hi {
+            let v = max(lines[0].key(k), lines[1].key(k));
+            if best.is_none_or(|(_, bv)| v < bv) {
+                return Some((k, v));
+            }
+        }
+        best
+    };
     let mut best: Option<(T, T)> = None;
-    for k in cross.into_iter().chain([Some(probe(&f))]).flatten() {
-        if !k.is_finite() || !f.contains(k) {
-            continue;
-        }
-        let v = lines[0].key(k).max(lines[1].key(k));
-        if best.is_none_or(|(_, bv)| v < bv) {
-            best = Some((k, v));
-        }
+    for k in crossings(lines).into_iter().flatten() {
+        best = consider(k, best);
+    }
+    // The interior probe matters only where no crossing lies in F (on a plateau the quadratics
+    // vanish identically); elsewhere the minimum over F is at a crossing or a limit.
+    if best.is_none() {
+        best = consider(probe(&f), best);
     }
     let mut limit: Option<(Direction, T)> = None;
     if f.hi.is_none() {
-        let v = lines[0].limit_key(true).max(lines[1].limit_key(true));
+        let v = max(lines[0].limit_key(true), lines[1].limit_key(true));
         limit = Some((Direction::Positive, v));
     }
     if f.lo.is_none() {
-        let v = lines[0].limit_key(false).max(lines[1].limit_key(false));
+        let v = max(lines[0].limit_key(false), lines[1].limit_key(false));
         if limit.is_none_or(|(_, lv)| v < lv) {
             limit = Some((Direction::Negative, v));
         }
     }
     match (best, limit) {
         (Some((k, v)), Some((dir, lv))) => {
-            if lv < v - T::tie_tolerance() * v.max(T::one()) {
+            if lv < v - T::tie_tolerance() * max(v, T::one()) {
                 Search::Unbounded(dir)
             } else {
                 Search::Optimal(k)
@@ -377,7 +386,7 @@ pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
             let pos = direction == Direction::Positive;
             MinMax::Unbounded {
                 direction,
-                theta_limit_rad: lines[0].limit_angle(pos).max(lines[1].limit_angle(pos)),
+                theta_limit_rad: max(lines[0].limit_angle(pos), lines[1].limit_angle(pos)),
             }
         }
         Search::Infeasible => MinMax::Infeasible,

@@ -26,7 +26,7 @@
 //! The paper scenario runs the exact min-max, as the paper does.
 
 use crate::minmax::{crossings, feasible_interval, search, Line, Search};
-use crate::real::Real;
+use crate::real::{max, min, Real};
 
 /// How k is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -119,7 +119,7 @@ impl<T: Real> PreparedLimits<T> {
         Self {
             mu: limits.mu,
             max_grip_force_n: limits.max_grip_force_n,
-            margin_tan: (alpha > T::zero()).then(|| alpha.tan()),
+            margin_tan: (alpha > T::zero()).then(|| alpha.tan_native()),
         }
     }
 }
@@ -191,7 +191,7 @@ fn paper_rule<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
         if !k.is_finite() {
             continue;
         }
-        let score = lines[0].cos(k).min(lines[1].cos(k));
+        let score = min(lines[0].cos(k), lines[1].cos(k));
         if best.is_none_or(|(_, s)| score > s) {
             best = Some((k, score));
         }
@@ -213,18 +213,18 @@ fn min_max_k<T: Real>(lines: &[Line<T>; 2]) -> (T, KSource) {
 }
 
 /// The interval of k with `|a + k b| <= tau (c + k d)` for both fingers and `|k| <= max`.
-fn margin_interval<T: Real>(lines: &[Line<T>; 2], tau: T, max: T) -> Option<(T, T)> {
-    let mut lo = -max;
-    let mut hi = max;
+fn margin_interval<T: Real>(lines: &[Line<T>; 2], tau: T, limit: T) -> Option<(T, T)> {
+    let mut lo = -limit;
+    let mut hi = limit;
     for l in lines {
         // +-(a + k b) <= tau (c + k d)  <=>  k (+-b - tau d) <= tau c -+ a.
         for s in [T::one(), -T::one()] {
             let coef = s * l.b - tau * l.d;
             let rhs = tau * l.c - s * l.a;
             if coef > T::zero() {
-                hi = hi.min(rhs / coef);
+                hi = min(hi, rhs / coef);
             } else if coef < T::zero() {
-                lo = lo.max(rhs / coef);
+                lo = max(lo, rhs / coef);
             } else if rhs < T::zero() {
                 return None;
             }
@@ -242,7 +242,7 @@ fn least_squeeze<T: Real>(lines: &[Line<T>; 2], limits: &PreparedLimits<T>) -> (
         if let Some((lo, hi)) = margin_interval(lines, tau, limits.max_grip_force_n) {
             // The admissible set also needs both normals strictly positive; with tau > 0 the
             // bounds imply c + k d >= 0, equal to 0 only where the force vanishes.
-            let k = T::zero().max(lo).min(hi);
+            let k = min(max(T::zero(), lo), hi);
             if feasible_interval(lines).is_some_and(|f| f.contains(k)) {
                 return (k, KSource::LeastSqueeze);
             }

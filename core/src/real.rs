@@ -22,6 +22,18 @@ pub trait Real: RealField + Copy {
     /// The correctly rounded square root: the FPU's `vsqrt.f32` on a hard-float Arm target,
     /// libm's (also correctly rounded, so the results agree bit for bit) elsewhere.
     fn root(self) -> Self;
+    /// Sine and cosine computed in this type's own arithmetic. For `f32` no step goes through
+    /// `f64` (libm's `sinf`/`cosf` do, which costs double-precision soft-float on a Cortex-M4F);
+    /// `f64` keeps `ComplexField::sin_cos`.
+    fn sin_cos_native(self) -> (Self, Self);
+    /// Tangent in this type's own arithmetic (`f32`: the quotient of [`Real::sin_cos_native`];
+    /// libm's `tanf` also goes through `f64`).
+    fn tan_native(self) -> Self;
+    /// `atan2(self, x)`, the angle of the point `(x, self)`, in [-pi, pi]. For `f32` with
+    /// `x > 0` it is `atan(|self| / x)` with the sign of `self`, which is exactly what libm's
+    /// `atan2f` computes there, without its special-case tests (a third of its instructions);
+    /// otherwise, and for `f64`, `RealField::atan2`.
+    fn atan2_native(self, x: Self) -> Self;
 }
 
 impl Real for f32 {
@@ -43,6 +55,28 @@ impl Real for f32 {
     #[inline]
     fn root(self) -> Self {
         sqrt_f32(self)
+    }
+    #[inline]
+    fn sin_cos_native(self) -> (Self, Self) {
+        sin_cos_f32(self)
+    }
+    #[inline]
+    fn tan_native(self) -> Self {
+        let (s, c) = sin_cos_f32(self);
+        s / c
+    }
+    #[inline]
+    fn atan2_native(self, x: Self) -> Self {
+        if x > 0.0 {
+            let z = nalgebra::ComplexField::atan(self.abs() / x);
+            if self.is_sign_negative() {
+                -z
+            } else {
+                z
+            }
+        } else {
+            RealField::atan2(self, x)
+        }
     }
 }
 
@@ -75,6 +109,18 @@ impl Real for f64 {
     fn root(self) -> Self {
         libm::sqrt(self)
     }
+    #[inline]
+    fn sin_cos_native(self) -> (Self, Self) {
+        nalgebra::ComplexField::sin_cos(self)
+    }
+    #[inline]
+    fn tan_native(self) -> Self {
+        nalgebra::ComplexField::tan(self)
+    }
+    #[inline]
+    fn atan2_native(self, x: Self) -> Self {
+        RealField::atan2(self, x)
+    }
 }
 
 /// Dot product of two plane vectors.
@@ -99,6 +145,32 @@ pub fn rotate<T: Real>(v: [T; 2], sin: T, cos: T) -> [T; 2] {
 #[inline]
 pub fn norm<T: Real>(v: [T; 2]) -> T {
     (v[0] * v[0] + v[1] * v[1]).root()
+}
+
+/// The larger of two numbers; the other one when one is NaN (IEEE 754 maxNum, like libm's
+/// `fmax`). Inline comparisons: on the Cortex-M4F (no VMAXNM) `f32::max` is a call to `fmaxf`.
+#[inline]
+pub fn max<T: Real>(x: T, y: T) -> T {
+    #[allow(clippy::eq_op)] // x != x: x is NaN
+    let x_nan = x != x;
+    if x_nan || x < y {
+        y
+    } else {
+        x
+    }
+}
+
+/// The smaller of two numbers; the other one when one is NaN (IEEE 754 minNum, like libm's
+/// `fmin`). Inline comparisons, see [`max`].
+#[inline]
+pub fn min<T: Real>(x: T, y: T) -> T {
+    #[allow(clippy::eq_op)] // y != y: y is NaN
+    let y_nan = y != y;
+    if y_nan || x < y {
+        x
+    } else {
+        y
+    }
 }
 
 /// `x > 0`, false for NaN: `!is_positive(x)` reads "zero, negative or not a number".
@@ -185,4 +257,102 @@ pub fn f32_to_f64(x: f32) -> f64 {
     }
     let e = u64::from(exp) + 1023 - 127;
     f64::from_bits(sign | (e << 52) | (man << 29))
+}
+
+/// Sine and cosine of an `f32` in `f32` arithmetic only (no `f64` step, no FMA).
+///
+/// Cody-Waite reduction by multiples of pi/4 with a three-part pi/4, then the minimax
+/// polynomials of Cephes `sinf`/`cosf` on [-pi/4, pi/4] and the octant's swap and signs.
+/// Within 2 ulp of the exact values for |x| <= 4096 (see the tests); beyond that the reduction
+/// loses accuracy, but both values stay within [-1, 1] in magnitude up to rounding.
+/// NaN gives NaN.
+fn sin_cos_f32(x: f32) -> (f32, f32) {
+    const FOUR_OVER_PI: f32 = 1.273_239_5;
+    const DP1: f32 = 0.785_156_25;
+    const DP2: f32 = 2.418_756_5e-4;
+    const DP3: f32 = 3.774_895e-8;
+    let ax = x.abs();
+    // Octant index, rounded up to even so that the remainder lies in [-pi/4, pi/4]. The cast
+    // saturates (and maps NaN to 0), so this never overflows for j < u32::MAX.
+    let mut j = (ax * FOUR_OVER_PI) as u32;
+    j = j.saturating_add(j & 1);
+    let y = j as f32;
+    let r = ((ax - y * DP1) - y * DP2) - y * DP3;
+    // r can pass pi/4 by a rounding of j; outside the accurate range it can go far. Keeping it
+    // within [-1, 1] (where the polynomials stay within [-1, 1]) bounds the values without
+    // touching the accurate range (the comparisons are false for NaN, which passes through).
+    let r = r.clamp(-1.0, 1.0);
+    let z = r * r;
+    let s = ((-1.951_529_6e-4 * z + 8.332_161e-3) * z - 1.666_665_5e-1) * z * r + r;
+    let c = ((2.443_315_7e-5 * z - 1.388_731_6e-3) * z + 4.166_664_6e-2) * z * z - 0.5 * z + 1.0;
+    let (sv, cv) = match j & 7 {
+        0 => (s, c),
+        2 => (c, -s),
+        4 => (-s, -c),
+        _ => (-c, s),
+    };
+    (if x < 0.0 { -sv } else { sv }, cv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ulps(a: f32, b: f32) -> u64 {
+        let ord = |x: f32| -> i64 {
+            let b = x.to_bits();
+            if b >> 31 == 1 {
+                -i64::from(b & 0x7fff_ffff) - 1
+            } else {
+                i64::from(b)
+            }
+        };
+        ord(a).abs_diff(ord(b))
+    }
+
+    #[test]
+    fn f32_sin_cos_is_within_2_ulp_of_the_exact_values() {
+        let mut worst = (0u64, 0.0f32);
+        let mut check = |x: f32| {
+            let (s, c) = sin_cos_f32(x);
+            let (es, ec) = ((x as f64).sin() as f32, (x as f64).cos() as f32);
+            for (got, want) in [(s, es), (c, ec)] {
+                // Near a zero the relative ulp is meaningless: use the absolute error there.
+                let u = if want.abs() < 1e-3 {
+                    ((got - want).abs() / f32::EPSILON * 1e3) as u64 / 1000
+                } else {
+                    ulps(got, want)
+                };
+                if u > worst.0 {
+                    worst = (u, x);
+                }
+            }
+        };
+        for i in 0..2_000_000u32 {
+            check(-4096.0 + 8192.0 * (i as f32) / 2_000_000.0);
+        }
+        for i in 0..2_000_000u32 {
+            check(-4.0 + 8.0 * (i as f32) / 2_000_000.0);
+        }
+        let mut b = 0x3000_0000u32; // every 97th f32 from 4.7e-10 up to 4096
+        while f32::from_bits(b) <= 4096.0 {
+            check(f32::from_bits(b));
+            check(-f32::from_bits(b));
+            b += 97;
+        }
+        println!("worst {} ulp at {}", worst.0, worst.1);
+        assert!(worst.0 <= 2, "{} ulp at {}", worst.0, worst.1);
+    }
+
+    #[test]
+    fn f32_sin_cos_stays_bounded_far_out() {
+        for x in [1e5f32, 3e7, 1e20, f32::MAX, -1e30] {
+            let (s, c) = sin_cos_f32(x);
+            assert!(
+                s.abs() <= 1.0 + 1e-6 && c.abs() <= 1.0 + 1e-6,
+                "{x}: {s} {c}"
+            );
+        }
+        assert!(sin_cos_f32(f32::NAN).0.is_nan());
+    }
 }

@@ -1,0 +1,934 @@
+//! Host side of the firmware check (`scripts/firmware` runs every command).
+//!
+//! ```text
+//! host-ref gen --csv out/paper/trajectory.csv --stride 2 --data firmware/data
+//!     embeds the recorded states (f32) and writes the host f32 reference of the same inputs
+//! host-ref check-data --data firmware/data
+//!     the committed reference is what the current core computes from the committed inputs
+//! host-ref compare --data firmware/data --log fw.txt
+//!     the firmware's records against a fresh host f32 run: digest, mismatches, max ULP per field
+//! host-ref elf --elf size-ctrl.elf --base size-base.elf [--all grasp-fw.elf]
+//!     flash and RAM by section, the controller's share, double-precision and panic symbols,
+//!     fused multiply-adds in the code
+//! host-ref trace --elf grasp-fw-count.elf --log exec.log
+//!     instructions per controller step from QEMU's one-instruction-per-block exec log
+//! host-ref report --results results.txt --out firmware/REPORT.md
+//!     checks the budgets and writes the report; exit status 1 on any failure
+//! ```
+//!
+//! Every measuring command prints `key=value` lines on stdout (collected by the script into the
+//! results file) and human-readable notes on stderr.
+
+#[path = "../../src/record.rs"]
+#[allow(dead_code)]
+mod record;
+
+use grasp_core::controller::Controller;
+use grasp_core::gains;
+use object::{Object, ObjectSection, ObjectSymbol, SectionFlags, SymbolKind};
+use record::{Fnv1a64, RECORD_BYTES, STATE_BYTES, WORDS};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Budgets of the issue.
+const MAX_INSTR_PER_STEP: u64 = 1000;
+const MAX_CONTROLLER_FLASH: u64 = 16 * 1024;
+const MAX_STEP_STACK: u64 = 1024;
+/// Start of RAM in `memory.x`: sections at or above it are RAM, below it flash.
+const RAM_ORIGIN: u64 = 0x2000_0000;
+
+type Res<T> = Result<T, String>;
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some((cmd, rest)) = args.split_first() else {
+        eprintln!(
+            "usage: host-ref gen|check-data|compare|elf|trace|report ... (see the crate doc)"
+        );
+        return ExitCode::from(2);
+    };
+    let opts = match Opts::parse(rest) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("host-ref: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let r = match cmd.as_str() {
+        "gen" => gen(&opts),
+        "check-data" => check_data(&opts),
+        "compare" => compare(&opts),
+        "elf" => elf(&opts),
+        "trace" => trace(&opts),
+        "report" => report(&opts),
+        other => Err(format!("unknown command {other}")),
+    };
+    match r {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::FAILURE,
+        Err(e) => {
+            eprintln!("host-ref {cmd}: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// `--key value` options.
+struct Opts(BTreeMap<String, String>);
+
+impl Opts {
+    fn parse(args: &[String]) -> Res<Self> {
+        let mut m = BTreeMap::new();
+        let mut it = args.iter();
+        while let Some(k) = it.next() {
+            let key = k
+                .strip_prefix("--")
+                .ok_or_else(|| format!("expected --option, got {k}"))?;
+            let v = it.next().ok_or_else(|| format!("--{key} needs a value"))?;
+            m.insert(key.to_string(), v.clone());
+        }
+        Ok(Self(m))
+    }
+
+    fn get(&self, key: &str) -> Res<&str> {
+        self.0
+            .get(key)
+            .map(String::as_str)
+            .ok_or_else(|| format!("missing --{key}"))
+    }
+
+    fn path(&self, key: &str) -> Res<PathBuf> {
+        self.get(key).map(PathBuf::from)
+    }
+}
+
+fn read(p: &Path) -> Res<Vec<u8>> {
+    std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+fn write(p: &Path, bytes: &[u8]) -> Res<()> {
+    std::fs::write(p, bytes).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+fn fnv(bytes: &[u8]) -> u64 {
+    let mut h = Fnv1a64::new();
+    h.bytes(bytes);
+    h.finish()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reference data
+
+/// The host f32 run of the inputs through the same core code: all records, little-endian.
+fn host_records(inputs: &[u8]) -> Res<Vec<[u32; WORDS]>> {
+    if !inputs.len().is_multiple_of(STATE_BYTES) {
+        return Err(format!(
+            "inputs: {} bytes, not a multiple of {STATE_BYTES}",
+            inputs.len()
+        ));
+    }
+    let ctrl = Controller::<f32>::new(&gains::PAPER).map_err(|e| e.to_string())?;
+    let n = inputs.len() / STATE_BYTES;
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let x = record::state(inputs, i).ok_or("inputs: short table")?;
+        out.push(record::encode(&ctrl.step(&x)));
+    }
+    Ok(out)
+}
+
+fn records_bytes(recs: &[[u32; WORDS]]) -> Vec<u8> {
+    recs.iter()
+        .flat_map(|r| r.iter().flat_map(|w| w.to_le_bytes()))
+        .collect()
+}
+
+fn expected_rs(samples: usize, stride: usize, inputs: u64, outputs: u64) -> String {
+    format!(
+        "// Generated by `host-ref gen` (firmware/host-ref); regenerate with `scripts/firmware --regen`.\n\
+         /// Samples in `inputs.bin`: one row in {stride} of the paper scenario's closed-loop run\n\
+         /// (`out/paper/trajectory.csv` of `grasp-demo scenarios/paper.toml`, true state, rounded to f32).\n\
+         pub const SAMPLES: usize = {samples};\n\
+         /// Rows of the recorded trajectory between two samples.\n\
+         pub const STRIDE: usize = {stride};\n\
+         /// FNV-1a (64-bit) of `inputs.bin`.\n\
+         pub const INPUT_FNV1A64: u64 = 0x{inputs:016x};\n\
+         /// FNV-1a (64-bit) of `expected.bin`: the host f32 run of the same inputs through the same\n\
+         /// core code (`host-ref`), one record a sample (`src/record.rs`).\n\
+         pub const OUTPUT_FNV1A64: u64 = 0x{outputs:016x};\n"
+    )
+}
+
+fn gen(o: &Opts) -> Res<bool> {
+    let csv = o.path("csv")?;
+    let stride: usize = o
+        .get("stride")?
+        .parse()
+        .map_err(|e| format!("--stride: {e}"))?;
+    if stride == 0 {
+        return Err("--stride must be at least 1".into());
+    }
+    let dir = o.path("data")?;
+    let text = std::fs::read_to_string(&csv).map_err(|e| format!("{}: {e}", csv.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().ok_or("empty csv")?.split(',').collect();
+    let cols = ["x_m", "vx_m_s", "y_m", "vy_m_s", "phi_rad", "omega_rad_s"];
+    let mut idx = [0usize; 6];
+    for (slot, name) in idx.iter_mut().zip(cols) {
+        *slot = header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| format!("{}: no column {name}", csv.display()))?;
+    }
+    let mut inputs = Vec::new();
+    for (row, line) in lines.enumerate().filter(|(r, _)| r % stride == 0) {
+        let f: Vec<&str> = line.split(',').collect();
+        for &c in &idx {
+            let v: f64 = f
+                .get(c)
+                .ok_or_else(|| format!("row {row}: short"))?
+                .parse()
+                .map_err(|e| format!("row {row}: {e}"))?;
+            inputs.extend_from_slice(&(v as f32).to_le_bytes());
+        }
+    }
+    let recs = host_records(&inputs)?;
+    let out = records_bytes(&recs);
+    write(&dir.join("inputs.bin"), &inputs)?;
+    write(&dir.join("expected.bin"), &out)?;
+    let rs = expected_rs(recs.len(), stride, fnv(&inputs), fnv(&out));
+    write(&dir.join("expected.rs"), rs.as_bytes())?;
+    eprintln!(
+        "gen: {} samples (one row in {stride} of {}), {} + {} bytes",
+        recs.len(),
+        csv.display(),
+        inputs.len(),
+        out.len()
+    );
+    Ok(true)
+}
+
+/// Reads `NAME: TYPE = VALUE;` from the generated `expected.rs`.
+fn const_of(rs: &str, name: &str) -> Option<u64> {
+    let line = rs
+        .lines()
+        .find(|l| l.starts_with(&format!("pub const {name}:")))?;
+    let v = line.split('=').nth(1)?.trim().trim_end_matches(';').trim();
+    match v.strip_prefix("0x") {
+        Some(h) => u64::from_str_radix(h, 16).ok(),
+        None => v.parse().ok(),
+    }
+}
+
+fn check_data(o: &Opts) -> Res<bool> {
+    let dir = o.path("data")?;
+    let inputs = read(&dir.join("inputs.bin"))?;
+    let committed = read(&dir.join("expected.bin"))?;
+    let rs = std::fs::read_to_string(dir.join("expected.rs")).map_err(|e| e.to_string())?;
+    let fresh = records_bytes(&host_records(&inputs)?);
+    let n = inputs.len() / STATE_BYTES;
+    let stride = const_of(&rs, "STRIDE").unwrap_or(0) as usize;
+    let want_rs = expected_rs(n, stride, fnv(&inputs), fnv(&fresh));
+    let same_bin = fresh == committed;
+    let same_rs = want_rs == rs;
+    if !same_bin {
+        let first = fresh
+            .chunks(RECORD_BYTES)
+            .zip(committed.chunks(RECORD_BYTES))
+            .position(|(a, b)| a != b);
+        eprintln!(
+            "check-data: expected.bin is not what the current core computes from inputs.bin \
+             ({} vs {} bytes, first differing sample {first:?}): run scripts/firmware --regen",
+            fresh.len(),
+            committed.len()
+        );
+    }
+    if !same_rs {
+        eprintln!(
+            "check-data: expected.rs is stale (samples, digests): run scripts/firmware --regen"
+        );
+    }
+    let ok = same_bin && same_rs;
+    println!("data_consistent={ok}");
+    println!("samples={n}");
+    println!("host_fnv1a64=0x{:016x}", fnv(&fresh));
+    Ok(ok)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Agreement
+
+/// Distance in units in the last place between two f32 bit patterns (0 for equal bits; +0 and
+/// -0 are one apart, NaN patterns by their bits).
+fn ulps(a: u32, b: u32) -> u64 {
+    let ord = |x: u32| -> i64 {
+        if x >> 31 == 1 {
+            -i64::from(x & 0x7fff_ffff) - 1
+        } else {
+            i64::from(x)
+        }
+    };
+    ord(a).abs_diff(ord(b))
+}
+
+fn compare(o: &Opts) -> Res<bool> {
+    let dir = o.path("data")?;
+    let log = o.path("log")?;
+    let inputs = read(&dir.join("inputs.bin"))?;
+    let host = host_records(&inputs)?;
+    let text = std::fs::read_to_string(&log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let mut fw: BTreeMap<usize, [u32; WORDS]> = BTreeMap::new();
+    let mut fw_digest = None;
+    for line in text.lines() {
+        if let Some(rest) = line.strip_prefix("rec ") {
+            let mut it = rest.split_whitespace();
+            let i: usize = it
+                .next()
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| format!("bad line: {line}"))?;
+            let mut w = [0u32; WORDS];
+            for slot in w.iter_mut() {
+                *slot = it
+                    .next()
+                    .and_then(|s| u32::from_str_radix(s, 16).ok())
+                    .ok_or_else(|| format!("bad line: {line}"))?;
+            }
+            fw.insert(i, w);
+        }
+        if let Some(p) = line.find("output_fnv1a64=0x") {
+            let h = line.get(p + 17..p + 33).unwrap_or("");
+            fw_digest = u64::from_str_radix(h, 16).ok();
+        }
+    }
+    let mut host_h = Fnv1a64::new();
+    let mut max_ulp = [0u64; WORDS];
+    let (mut bad_samples, mut bad_words, mut missing) = (0usize, 0usize, 0usize);
+    for (i, h) in host.iter().enumerate() {
+        host_h.record(h);
+        let Some(f) = fw.get(&i) else {
+            missing += 1;
+            continue;
+        };
+        let mut bad = false;
+        for (k, (a, b)) in h.iter().zip(f.iter()).enumerate() {
+            if a != b {
+                bad = true;
+                bad_words += 1;
+                if k < WORDS - 1 {
+                    max_ulp[k] = max_ulp[k].max(ulps(*a, *b));
+                }
+                if bad_words <= 10 {
+                    eprintln!(
+                        "compare: sample {i} {}: host {a:08x} ({}) firmware {b:08x} ({})",
+                        record::FIELDS[k],
+                        f32::from_bits(*a),
+                        f32::from_bits(*b)
+                    );
+                }
+            }
+        }
+        bad_samples += usize::from(bad);
+    }
+    let host_digest = host_h.finish();
+    let worst = max_ulp.iter().copied().max().unwrap_or(0);
+    let ok = missing == 0
+        && bad_samples == 0
+        && fw.len() == host.len()
+        && fw_digest == Some(host_digest);
+    println!("agree_samples={}", host.len());
+    println!("agree_missing={missing}");
+    println!("agree_mismatched_samples={bad_samples}");
+    println!("agree_mismatched_words={bad_words}");
+    println!("agree_max_ulp={worst}");
+    let per: Vec<String> = record::FIELDS
+        .iter()
+        .zip(max_ulp)
+        .take(WORDS - 1)
+        .filter(|(_, u)| *u > 0)
+        .map(|(f, u)| format!("{f}:{u}"))
+        .collect();
+    println!(
+        "agree_max_ulp_by_field={}",
+        if per.is_empty() {
+            "-".into()
+        } else {
+            per.join(",")
+        }
+    );
+    println!("agree_host_fnv1a64=0x{host_digest:016x}");
+    println!(
+        "agree_firmware_fnv1a64={}",
+        fw_digest.map_or("none".into(), |d| format!("0x{d:016x}"))
+    );
+    println!("agree_bit_for_bit={ok}");
+    eprintln!(
+        "compare: {} samples, {bad_samples} differ ({bad_words} words, max {worst} ulp), {missing} missing; \
+         digest host 0x{host_digest:016x} firmware {fw_digest:x?}",
+        host.len()
+    );
+    Ok(ok)
+}
+
+// ---------------------------------------------------------------------------------------------
+// ELF: sizes and symbols
+
+struct Sizes {
+    flash: u64,
+    ram: u64,
+    sections: Vec<(String, u64, u64)>,
+}
+
+fn sizes(file: &object::File<'_>) -> Sizes {
+    let mut s = Sizes {
+        flash: 0,
+        ram: 0,
+        sections: Vec::new(),
+    };
+    for sec in file.sections() {
+        let alloc = matches!(sec.flags(), SectionFlags::Elf { sh_flags } if sh_flags & u64::from(object::elf::SHF_ALLOC) != 0);
+        if !alloc || sec.size() == 0 {
+            continue;
+        }
+        let name = sec.name().unwrap_or("?").to_string();
+        let nobits = sec.kind() == object::SectionKind::UninitializedData;
+        if sec.address() >= RAM_ORIGIN {
+            s.ram += sec.size();
+            // Initialised RAM data is stored in flash as well (its load image).
+            if !nobits {
+                s.flash += sec.size();
+            }
+        } else {
+            s.flash += sec.size();
+        }
+        s.sections.push((name, sec.address(), sec.size()));
+    }
+    s
+}
+
+/// Double-precision floating-point support routines (soft-float: add, mul, div, compare,
+/// conversions to and from double), by their AEABI and libgcc names.
+fn is_double_routine(name: &str) -> bool {
+    if name.starts_with("__aeabi_d") {
+        return true;
+    }
+    let conversions = [
+        "__aeabi_f2d",
+        "__aeabi_i2d",
+        "__aeabi_ui2d",
+        "__aeabi_l2d",
+        "__aeabi_ul2d",
+    ];
+    if conversions.contains(&name) {
+        return true;
+    }
+    // libgcc / compiler-builtins: __adddf3, __muldf3, __extendsfdf2, __truncdfsf2, __fixdfsi ...
+    name.starts_with("__") && !name.starts_with("__aeabi") && name.contains("df")
+}
+
+/// Multiply-accumulate instructions in the code of an ELF: `(fused, non_fused)`.
+///
+/// Fused: VFMA, VFMS, VFNMA, VFNMS (one rounding; what FMA contraction would emit). Non-fused:
+/// VMLA, VMLS, VNMLA, VNMLS (the product is rounded first, exactly like a VMUL then a VADD), which
+/// the compiler may use for `a * b + c` without changing the result. Thumb code is decoded from
+/// each `$t` mapping symbol to the next mapping symbol, so literal pools (`$d`) are skipped.
+fn mac_counts(file: &object::File<'_>) -> Res<(u64, u64)> {
+    let mut marks: Vec<(u64, bool)> = file
+        .symbols()
+        .filter_map(|s| {
+            let n = s.name().ok()?;
+            let code = n == "$t" || n.starts_with("$t.");
+            let data = n == "$d" || n.starts_with("$d.") || n == "$a" || n.starts_with("$a.");
+            (code || data).then_some((s.address(), code))
+        })
+        .collect();
+    marks.sort();
+    let (mut fused, mut plain) = (0u64, 0u64);
+    for sec in file.sections() {
+        if sec.kind() != object::SectionKind::Text {
+            continue;
+        }
+        let data = sec.data().map_err(|e| e.to_string())?;
+        let (start, end) = (sec.address(), sec.address() + sec.size());
+        let inside: Vec<(u64, bool)> = marks
+            .iter()
+            .copied()
+            .filter(|(a, _)| *a >= start && *a < end)
+            .collect();
+        for (i, (a, code)) in inside.iter().enumerate() {
+            if !code {
+                continue;
+            }
+            let stop = inside.get(i + 1).map_or(end, |m| m.0);
+            let mut pc = *a;
+            let half = |at: u64| -> Option<u16> {
+                let off = usize::try_from(at - start).ok()?;
+                let b = data.get(off..off + 2)?;
+                Some(u16::from_le_bytes([b[0], b[1]]))
+            };
+            while pc + 2 <= stop {
+                let Some(h1) = half(pc) else { break };
+                if h1 >> 11 >= 0x1d {
+                    let Some(h2) = half(pc + 2) else { break };
+                    if h2 & 0x0e10 == 0x0a00 {
+                        match h1 & 0xffb0 {
+                            0xeea0 | 0xee90 => fused += 1,
+                            0xee00 | 0xee10 => plain += 1,
+                            _ => {}
+                        }
+                    }
+                    pc += 4;
+                } else {
+                    pc += 2;
+                }
+            }
+        }
+    }
+    Ok((fused, plain))
+}
+
+fn demangle(name: &str) -> String {
+    format!("{:#}", rustc_demangle::demangle(name))
+}
+
+fn load(p: &Path) -> Res<Vec<u8>> {
+    read(p)
+}
+
+fn elf(o: &Opts) -> Res<bool> {
+    let ctrl_bytes = load(&o.path("elf")?)?;
+    let base_bytes = load(&o.path("base")?)?;
+    let ctrl = object::File::parse(&*ctrl_bytes).map_err(|e| e.to_string())?;
+    let base = object::File::parse(&*base_bytes).map_err(|e| e.to_string())?;
+    let (sc, sb) = (sizes(&ctrl), sizes(&base));
+    for (n, a, s) in &sc.sections {
+        eprintln!("elf: size-ctrl {n:<16} 0x{a:08x} {s:>7} bytes");
+    }
+    println!("ctrl_bin_flash={}", sc.flash);
+    println!("ctrl_bin_ram={}", sc.ram);
+    println!("base_bin_flash={}", sb.flash);
+    println!("base_bin_ram={}", sb.ram);
+    println!("controller_flash={}", sc.flash.saturating_sub(sb.flash));
+    println!("controller_ram_static={}", sc.ram.saturating_sub(sb.ram));
+    let secs: Vec<String> = sc
+        .sections
+        .iter()
+        .map(|(n, _, s)| format!("{n}:{s}"))
+        .collect();
+    println!("ctrl_bin_sections={}", secs.join(","));
+
+    // The controller's functions by size (the flash profile).
+    let mut funcs: Vec<(u64, String)> = ctrl
+        .symbols()
+        .filter(|s| s.kind() == SymbolKind::Text && s.size() > 0)
+        .map(|s| (s.size(), demangle(s.name().unwrap_or("?"))))
+        .collect();
+    funcs.sort_by(|a, b| b.cmp(a));
+    let top: Vec<String> = funcs
+        .iter()
+        .take(12)
+        .map(|(s, n)| format!("{s} {n}"))
+        .collect();
+    println!("ctrl_top_functions={}", top.join(" | "));
+
+    let mut all_ok = true;
+    let mut files = vec![("size-ctrl", ctrl_bytes.clone())];
+    if let Ok(p) = o.path("all") {
+        files.push(("grasp-fw", load(&p)?));
+    }
+    for (label, bytes) in &files {
+        let f = object::File::parse(&**bytes).map_err(|e| e.to_string())?;
+        let mut doubles: Vec<String> = f
+            .symbols()
+            .filter_map(|s| s.name().ok())
+            .filter(|n| is_double_routine(n))
+            .map(str::to_string)
+            .collect();
+        doubles.sort();
+        doubles.dedup();
+        let panics = f
+            .symbols()
+            .filter_map(|s| s.name().ok())
+            .filter(|n| demangle(n).starts_with("core::panicking"))
+            .count();
+        let key = label.replace('-', "_");
+        let (fused, plain) = mac_counts(&f)?;
+        println!("{key}_fused_mac={fused}");
+        println!("{key}_nonfused_mac={plain}");
+        all_ok &= fused == 0;
+        println!("{key}_double_routines={}", doubles.len());
+        println!(
+            "{key}_double_routine_names={}",
+            if doubles.is_empty() {
+                "-".into()
+            } else {
+                doubles.join(",")
+            }
+        );
+        println!("{key}_panic_symbols={panics}");
+        all_ok &= doubles.is_empty();
+    }
+    Ok(all_ok)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Instruction counts from the QEMU exec trace
+
+struct Funcs {
+    /// (start, end, name), sorted by start; Thumb bit cleared.
+    spans: Vec<(u64, u64, String)>,
+}
+
+impl Funcs {
+    fn new(file: &object::File<'_>) -> Self {
+        let mut spans: Vec<(u64, u64, String)> = file
+            .symbols()
+            .filter(|s| s.kind() == SymbolKind::Text && s.size() > 0)
+            .map(|s| {
+                let a = s.address() & !1;
+                (a, a + s.size(), demangle(s.name().unwrap_or("?")))
+            })
+            .collect();
+        spans.sort();
+        spans.dedup_by(|a, b| a.0 == b.0);
+        Self { spans }
+    }
+
+    fn find(&self, pc: u64) -> Option<usize> {
+        let i = self.spans.partition_point(|s| s.0 <= pc).checked_sub(1)?;
+        let s = self.spans.get(i)?;
+        (pc < s.1).then_some(i)
+    }
+
+    fn entry(&self, suffix: &str) -> Res<u64> {
+        let hits: Vec<&(u64, u64, String)> = self
+            .spans
+            .iter()
+            .filter(|s| s.2 == suffix || s.2.ends_with(&format!("::{suffix}")))
+            .collect();
+        match hits.as_slice() {
+            [one] => Ok(one.0),
+            [] => Err(format!("no function {suffix} in the ELF")),
+            _ => Err(format!("several functions named {suffix}")),
+        }
+    }
+}
+
+fn trace(o: &Opts) -> Res<bool> {
+    let bytes = load(&o.path("elf")?)?;
+    let file = object::File::parse(&*bytes).map_err(|e| e.to_string())?;
+    let funcs = Funcs::new(&file);
+    let begin = funcs.entry("probe::step_begin")?;
+    let end = funcs.entry("probe::step_end")?;
+    let step = funcs.entry("probe::step")?;
+    let log = o.path("log")?;
+    let f = std::fs::File::open(&log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let mut windows: Vec<(u64, bool)> = Vec::new();
+    let mut open: Option<(u64, bool)> = None;
+    let mut profile = vec![0u64; funcs.spans.len()];
+    let mut calls = vec![0u64; funcs.spans.len()];
+    let mut unknown = 0u64;
+    let mut total = 0u64;
+    let mut line = String::new();
+    let mut rd = BufReader::with_capacity(1 << 20, f);
+    loop {
+        line.clear();
+        let n = rd.read_line(&mut line).map_err(|e| e.to_string())?;
+        if n == 0 {
+            break;
+        }
+        // "Trace 0: 0x7f.. [cs_base/pc/flags/cflags] symbol"
+        let Some(rest) = line.strip_prefix("Trace ") else {
+            continue;
+        };
+        let Some(pc) = rest
+            .split_once('[')
+            .and_then(|(_, r)| r.split('/').nth(1))
+            .and_then(|h| u64::from_str_radix(h, 16).ok())
+        else {
+            continue;
+        };
+        total += 1;
+        if pc == begin {
+            if open.is_some() {
+                return Err("step_begin twice without step_end".into());
+            }
+            open = Some((0, false));
+        } else if pc == end {
+            match open.take() {
+                Some(w) => windows.push(w),
+                None => return Err("step_end without step_begin".into()),
+            }
+        }
+        if let Some((count, called)) = open.as_mut() {
+            *count += 1;
+            *called |= pc == step;
+            if !windows.is_empty() {
+                match funcs.find(pc) {
+                    Some(i) => {
+                        profile[i] += 1;
+                        // Entering at the first instruction: a call (or a tail call).
+                        if funcs.spans.get(i).is_some_and(|s| s.0 == pc) {
+                            calls[i] += 1;
+                        }
+                    }
+                    None => unknown += 1,
+                }
+            }
+        }
+    }
+    let Some(((baseline, base_called), steps)) = windows.split_first() else {
+        return Err("no marker windows in the trace (was it built with the markers?)".into());
+    };
+    if *base_called || steps.iter().any(|(_, c)| !c) {
+        return Err("a marker window does not hold exactly the step call".into());
+    }
+    if steps.is_empty() {
+        return Err("no step windows".into());
+    }
+    let per: Vec<u64> = steps.iter().map(|(c, _)| c - baseline).collect();
+    let n = per.len() as u64;
+    let (imax, max) = per
+        .iter()
+        .copied()
+        .enumerate()
+        .max_by_key(|(_, v)| *v)
+        .unwrap_or((0, 0));
+    let min = per.iter().copied().min().unwrap_or(0);
+    let sum: u64 = per.iter().sum();
+    println!("instr_trace_lines={total}");
+    println!("instr_steps={n}");
+    println!("instr_marker_overhead={baseline}");
+    println!("instr_per_step_max={max}");
+    println!("instr_per_step_max_sample={imax}");
+    println!("instr_per_step_min={min}");
+    println!("instr_per_step_mean={:.1}", sum as f64 / n as f64);
+    let mut prof: Vec<(u64, u64, &str)> = profile
+        .iter()
+        .zip(calls.iter())
+        .zip(funcs.spans.iter())
+        .filter(|((c, _), _)| **c > 0)
+        .map(|((c, k), s)| (*c, *k, s.2.as_str()))
+        .collect();
+    prof.sort_by(|a, b| b.cmp(a));
+    let mut items = Vec::new();
+    for (c, k, name) in prof.iter().take(14) {
+        let mut s = String::new();
+        let _ = write!(
+            s,
+            "{:.1} {name} ({:.2} calls)",
+            *c as f64 / n as f64,
+            *k as f64 / n as f64
+        );
+        items.push(s);
+    }
+    if unknown > 0 {
+        items.push(format!("{:.1} (no symbol)", unknown as f64 / n as f64));
+    }
+    println!("instr_profile={}", items.join(" | "));
+    eprintln!(
+        "trace: {n} steps, instructions per step min {min} mean {:.1} max {max} (sample {imax}), marker overhead {baseline}",
+        sum as f64 / n as f64
+    );
+    Ok(true)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Report
+
+fn report(o: &Opts) -> Res<bool> {
+    let path = o.path("results")?;
+    let out = o.path("out")?;
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut r: BTreeMap<String, String> = BTreeMap::new();
+    for line in text.lines() {
+        if let Some((k, v)) = line.split_once('=') {
+            r.insert(k.trim().to_string(), v.trim().to_string());
+        }
+    }
+    let get = |k: &str| r.get(k).map_or("?", String::as_str);
+    let num = |k: &str| r.get(k).and_then(|v| v.parse::<u64>().ok());
+    let yes = |k: &str| r.get(k).is_some_and(|v| v == "true");
+
+    let mut rows: Vec<(String, String, String, bool)> = Vec::new();
+    let budget = |v: Option<u64>, max: u64| v.is_some_and(|v| v <= max);
+    let flash = num("controller_flash");
+    rows.push((
+        "Flash, controller (`new` + `step` + the libm and compiler-builtins routines they use)"
+            .into(),
+        format!("{} B", get("controller_flash")),
+        format!("<= {MAX_CONTROLLER_FLASH} B (16 KiB)"),
+        budget(flash, MAX_CONTROLLER_FLASH),
+    ));
+    rows.push((
+        "RAM, controller (static: `.data` + `.bss`)".into(),
+        format!(
+            "{} B static; the `Controller<f32>` value is {} B (on the caller's stack)",
+            get("controller_ram_static"),
+            get("controller_bytes")
+        ),
+        "-".into(),
+        true,
+    ));
+    let stack = num("stack_step_max_bytes");
+    rows.push((
+        "Stack, worst case of one `step` call (painted, all samples)".into(),
+        format!(
+            "{} B (sample {}); `Controller::new`: {} B",
+            get("stack_step_max_bytes"),
+            get("stack_step_max_sample"),
+            get("stack_new_bytes")
+        ),
+        format!("<= {MAX_STEP_STACK} B (1 KiB)"),
+        budget(stack, MAX_STEP_STACK),
+    ));
+    let instr = num("instr_per_step_max");
+    rows.push((
+        "Executed instructions per `step` (QEMU trace, all samples)".into(),
+        format!(
+            "max {} (sample {}), mean {}, min {}",
+            get("instr_per_step_max"),
+            get("instr_per_step_max_sample"),
+            get("instr_per_step_mean"),
+            get("instr_per_step_min")
+        ),
+        format!("<= {MAX_INSTR_PER_STEP}"),
+        budget(instr, MAX_INSTR_PER_STEP),
+    ));
+    let dctrl = num("size_ctrl_double_routines");
+    let dall = num("grasp_fw_double_routines");
+    rows.push((
+        "Double-precision soft-float routines linked (`__aeabi_d*`, `__aeabi_f2d`, `__*df*`)"
+            .into(),
+        format!(
+            "controller build: {} ({}); test firmware: {}",
+            get("size_ctrl_double_routines"),
+            get("size_ctrl_double_routine_names"),
+            get("grasp_fw_double_routines")
+        ),
+        "none".into(),
+        dctrl == Some(0) && dall == Some(0),
+    ));
+    let fused = num("size_ctrl_fused_mac").zip(num("grasp_fw_fused_mac"));
+    rows.push((
+        "Fused multiply-adds in the code (VFMA/VFMS/VFNMA/VFNMS: FMA contraction)".into(),
+        format!(
+            "controller build: {}, test firmware: {} (non-fused VMLA/VMLS/VNMLA/VNMLS, which round the product like VMUL + VADD: {} and {})",
+            get("size_ctrl_fused_mac"),
+            get("grasp_fw_fused_mac"),
+            get("size_ctrl_nonfused_mac"),
+            get("grasp_fw_nonfused_mac")
+        ),
+        "none".into(),
+        fused == Some((0, 0)),
+    ));
+    let agree = yes("agree_bit_for_bit");
+    rows.push((
+        "Agreement with the host f32 run (same inputs, same core code)".into(),
+        if agree {
+            format!(
+                "bit for bit: {} samples x {} words, FNV-1a {}",
+                get("agree_samples"),
+                WORDS,
+                get("agree_host_fnv1a64")
+            )
+        } else {
+            format!(
+                "{} of {} samples differ, max {} ulp ({}); digest host {} firmware {}",
+                get("agree_mismatched_samples"),
+                get("agree_samples"),
+                get("agree_max_ulp"),
+                get("agree_max_ulp_by_field"),
+                get("agree_host_fnv1a64"),
+                get("agree_firmware_fnv1a64")
+            )
+        },
+        "bit for bit".into(),
+        agree,
+    ));
+    rows.push((
+        "Committed reference regenerates from the committed inputs".into(),
+        get("data_consistent").into(),
+        "true".into(),
+        yes("data_consistent"),
+    ));
+
+    let ok = rows.iter().all(|r| r.3) && yes("fw_exit_ok") && yes("count_exit_ok");
+    let mut md = String::new();
+    let _ = writeln!(md, "# Firmware report: the controller on a Cortex-M4F\n");
+    let _ = writeln!(
+        md,
+        "Written by `scripts/firmware` (do not edit). The paper scenario's f32 controller \
+         (`grasp-core`, policy {}) runs on QEMU's `mps2-an386` (Cortex-M4F, FPU enabled by \
+         cortex-m-rt: `{}`) over {} recorded states of the closed-loop run. Overall: **{}**.\n",
+        get("policy"),
+        get("fpu"),
+        get("agree_samples"),
+        if ok { "PASS" } else { "FAIL" }
+    );
+    let _ = writeln!(md, "| Measure | Value | Budget | |");
+    let _ = writeln!(md, "|---|---|---|---|");
+    for (m, v, b, pass) in &rows {
+        let _ = writeln!(
+            md,
+            "| {m} | {v} | {b} | {} |",
+            if *pass { "ok" } else { "**FAIL**" }
+        );
+    }
+    let _ = writeln!(md, "\n## How it is measured\n");
+    let _ = writeln!(
+        md,
+        "- **Flash/RAM**: section sizes of two ELF files with the same runtime: `size-ctrl` \
+         (builds the controller from `gains::PAPER` and steps it on opaque states) minus \
+         `size-base` (runtime alone: {} B flash). Flash counts `.vector_table`, `.text`, \
+         `.rodata` and the load image of `.data`. size-ctrl sections: {}.\n\
+         - **Stack**: before each call the 4 KiB below the stack pointer are painted; after it, \
+         the lowest overwritten word gives the depth (the `step` frame and all it calls).\n\
+         - **Instructions**: `qemu-system-arm {}` logs one line per executed instruction; the \
+         host counts the lines between the `probe::step_begin` and `probe::step_end` markers \
+         around each call, minus the markers' own {} instructions. {} trace lines.\n\
+         - **Double precision**: symbol table of both ELF files.\n\
+         - **Agreement**: the firmware prints one record of {} words (the f32 bit patterns of \
+         all outputs, and source/status/limited) per sample; the host runs the same inputs \
+         through the same core code (`firmware/host-ref`: no_std core with the Rust libm on \
+         both sides) and compares every word. Basic operations and square roots are correctly \
+         rounded on both, the transcendental functions are the same code, and there is no \
+         fused multiply-add (row above), so the bits agree.\n",
+        get("base_bin_flash"),
+        get("ctrl_bin_sections"),
+        get("qemu_trace_flags"),
+        get("instr_marker_overhead"),
+        get("instr_trace_lines"),
+        WORDS
+    );
+    let _ = writeln!(md, "## Profile by function (instructions per step, self)\n");
+    for item in get("instr_profile").split(" | ") {
+        let _ = writeln!(md, "- {item}");
+    }
+    let _ = writeln!(
+        md,
+        "\n## Largest functions of the controller build (bytes)\n"
+    );
+    for item in get("ctrl_top_functions").split(" | ") {
+        let _ = writeln!(md, "- {item}");
+    }
+    let _ = writeln!(md, "\nTool versions: {}; {}.", get("rustc"), get("qemu"));
+    write(&out, md.as_bytes())?;
+    for (m, v, b, pass) in &rows {
+        eprintln!(
+            "report: {} {m}: {v} (budget {b})",
+            if *pass { "ok  " } else { "FAIL" }
+        );
+    }
+    if !yes("fw_exit_ok") || !yes("count_exit_ok") {
+        eprintln!("report: FAIL a firmware run did not exit with success");
+    }
+    eprintln!(
+        "report: wrote {} ({})",
+        out.display(),
+        if ok { "PASS" } else { "FAIL" }
+    );
+    Ok(ok)
+}
