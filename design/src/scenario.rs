@@ -759,9 +759,10 @@ impl Scenario {
         Ok(())
     }
 
-    /// The validated grasp model.
+    /// The validated grasp model. Leaks nothing (it needs no name): `validate` calls it on
+    /// every parse, and the fuzzer parses millions of scenarios.
     pub fn model(&self) -> Result<GraspModel<f64>, grasp_core::model::ModelError> {
-        self.spec([[0.0; 6]; 4]).model::<f64>()
+        self.spec_named([[0.0; 6]; 4], "").model::<f64>()
     }
 
     /// Number of control periods of the run.
@@ -777,12 +778,16 @@ impl Scenario {
     /// The controller spec for a given gain. The name is leaked once to give it a `'static`
     /// lifetime (a handful of bytes per scenario loaded, at start-up).
     pub fn spec(&self, gain: [[f64; 6]; 4]) -> ControllerSpec {
+        self.spec_named(gain, Box::leak(self.name.clone().into_boxed_str()))
+    }
+
+    fn spec_named(&self, gain: [[f64; 6]; 4], name: &'static str) -> ControllerSpec {
         let c = |i: usize| self.contacts.get(i).cloned();
         let (c1, c2) = (c(0), c(1));
         let pos = |c: &Option<ContactSection>| c.as_ref().map_or([0.0; 2], |c| c.position_m);
         let nrm = |c: &Option<ContactSection>| c.as_ref().map_or([0.0; 2], |c| c.normal);
         ControllerSpec {
-            name: Box::leak(self.name.clone().into_boxed_str()),
+            name,
             mass_kg: self.object.mass_kg,
             inertia_kg_m2: self.object.inertia_kg_m2,
             stiffness: self.environment.stiffness,

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Parser, ValueEnum};
-use grasp_design::scenario::Scenario;
+use grasp_design::scenario::{FaultSpec, Scenario};
 use grasp_ipc::{rt, WaitMode};
 use plant_sim::run::{self, Mode, RunConfig, RunError};
 
@@ -13,6 +13,18 @@ use plant_sim::run::{self, Mode, RunConfig, RunError};
 /// environment springs (RK4 sub-steps, zero-order hold of each command), Coulomb contacts that
 /// slip or lose contact, optional sensor noise, quantisation and actuator limits. Publishes a
 /// sensor sample each control period over iceoryx2 and applies the command that answers it.
+///
+/// Faults: the command timeout holds or releases the actuators as the scenario says
+/// ([plant] on_command_timeout); commands with non-finite numbers are refused and counted, the
+/// previous one held. Injected faults (scenario [faults] and --fault): drop, nan, dup, delay,
+/// freeze, stuck; counted in plant-summary.json. When the controller dies (kill -9) the plant
+/// removes its stale iceoryx2 resources, holds or releases, keeps publishing, and resumes when a
+/// restarted rt-loop answers (see --controller-loss-timeout-s, --exit-on-controller-loss).
+///
+/// Fault specs: KIND:P (probability per period) or KIND:T0-T1[/EVERY] (a window of simulated
+/// seconds, optionally repeated), and for delay a third field, the periods held back:
+///   --fault drop:0.01 --fault nan:0.001 --fault dup:0.001 --fault delay:0.001:2
+///   --fault freeze:1.0-1.2 --fault stuck:2.0-2.1 --fault drop:5-5.05/30
 ///
 /// Start the controller with the same --run-id, in any order:
 ///   rt-loop scenarios/paper.toml --run-id demo1
@@ -50,6 +62,26 @@ struct Args {
     /// Label of the progress line.
     #[arg(long, default_value = "plant-sim")]
     label: String,
+    /// Inject a fault (repeatable), added to the scenario's [faults] inject list.
+    #[arg(long = "fault", value_name = "SPEC")]
+    faults: Vec<String>,
+    /// Seed of the fault generator (default: the scenario's faults.seed).
+    #[arg(long)]
+    fault_seed: Option<u64>,
+    /// Run for this many seconds of simulated time instead of the scenario's run.duration_s.
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Do not keep the trajectory (no trajectory.csv): for long soak runs, memory stays flat.
+    #[arg(long)]
+    no_trajectory: bool,
+    /// End with an error when the controller is lost, instead of waiting for a new one.
+    #[arg(long)]
+    exit_on_controller_loss: bool,
+    /// Seconds to wait for a new controller after the controller was lost (killed, crashed or
+    /// gone); then end with an error. 0: no limit (real time: until the run's end, lock-step:
+    /// until a signal). A real-time run that ends with its controller lost ends with an error.
+    #[arg(long, default_value_t = 5.0)]
+    controller_loss_timeout_s: f64,
 }
 
 /// Timing mode on the command line.
@@ -69,15 +101,43 @@ enum WaitArg {
 fn main() -> ExitCode {
     let a = Args::parse();
     rt::quiet_transport_logs();
-    let scenario = match Scenario::load(&a.scenario) {
+    let mut scenario = match Scenario::load(&a.scenario) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("plant-sim: error: {e}");
             return ExitCode::from(2);
         }
     };
+    if let Some(d) = a.duration_s {
+        scenario.run.duration_s = d;
+        if let Err(e) = scenario.validate() {
+            eprintln!("plant-sim: error: --duration-s: {e}");
+            return ExitCode::from(2);
+        }
+    }
+    let mut faults = match scenario.faults.specs() {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("plant-sim: error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    for text in &a.faults {
+        match FaultSpec::parse(text) {
+            Ok(f) => faults.push(f),
+            Err(e) => {
+                eprintln!("plant-sim: error: --fault {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    let fault_seed = a.fault_seed.unwrap_or(scenario.faults.seed);
     if !(a.peer_timeout_s.is_finite() && a.peer_timeout_s > 0.0) {
         eprintln!("plant-sim: error: --peer-timeout-s must be a number > 0");
+        return ExitCode::from(2);
+    }
+    if !(a.controller_loss_timeout_s.is_finite() && a.controller_loss_timeout_s >= 0.0) {
+        eprintln!("plant-sim: error: --controller-loss-timeout-s must be a number >= 0");
         return ExitCode::from(2);
     }
     let stop = match rt::termination_flag() {
@@ -104,6 +164,12 @@ fn main() -> ExitCode {
         peer_timeout: Duration::from_secs_f64(a.peer_timeout_s),
         cpu: a.cpu,
         fifo: (a.fifo > 0).then_some(a.fifo),
+        faults,
+        fault_seed,
+        record_trajectory: !a.no_trajectory,
+        exit_on_controller_loss: a.exit_on_controller_loss,
+        controller_loss_timeout: (a.controller_loss_timeout_s > 0.0)
+            .then(|| Duration::from_secs_f64(a.controller_loss_timeout_s)),
     };
     match run::run(&cfg, &stop) {
         Ok(outcome) => {
@@ -117,6 +183,14 @@ fn main() -> ExitCode {
                 "plant-sim: {} cycles, {} late commands, {} slip events, {} contact losses",
                 outcome.cycles, outcome.late_commands, outcome.slip_events, outcome.contact_losses
             );
+            let refused: u64 = outcome.refused_commands.iter().sum();
+            let injected: u64 = outcome.faults_injected.iter().sum();
+            if injected + refused + outcome.command_timeouts + outcome.controller_losses > 0 {
+                eprintln!(
+                    "plant-sim: {injected} fault periods injected, {refused} commands refused, {} command timeouts, {} controller losses, {} returns",
+                    outcome.command_timeouts, outcome.controller_losses, outcome.controller_returns
+                );
+            }
             ExitCode::SUCCESS
         }
         Err(RunError::Interrupted { cycles }) => {

@@ -6,9 +6,43 @@
 //!   arrives, as fast as possible. Nothing depends on wall time, so two runs give byte-identical
 //!   trajectory files.
 //! * [`Mode::RealTime`]: sensor samples go out on absolute deadlines `t0 + i T`; a command that
-//!   has not arrived by the next deadline is late: the previous command is held (zero-order hold)
-//!   and the late command is counted. After `command_timeout_periods` late periods in a row the
-//!   actuators hold or release, as the scenario says.
+//!   has not arrived by the next deadline is late: the previous command is held (zero-order
+//!   hold) and the late command is counted. (With the event wait mode the plant polls the link
+//!   rather than block past its deadline, see `POLL_SLEEP`.) After `command_timeout_periods` late periods in a row the
+//!   actuators hold or release, as the scenario says (`plant.on_command_timeout`).
+//!
+//! # Bad commands
+//!
+//! A command the link refuses (a non-finite number, a wrong magic or kind) is never applied: it
+//! is counted by reason and the previous command is held. In lock-step it counts as the
+//! period's (refused) answer, so the run goes on; in real time the plant keeps waiting for a
+//! valid answer until the deadline. A protocol version mismatch ends the run (the peer speaks
+//! another protocol). A command flagged [`SAFE_HOLD_FLAG`] (rt-loop's safe hold) answering the
+//! current sample is applied like any answer; in real time a safe hold naming an older sample
+//! is the controller's heartbeat while its sensor is stale: applied, and it keeps the command
+//! timeout from firing (the controller is alive and asks to hold).
+//!
+//! # Losing the controller
+//!
+//! In real time, when the command timeout fires and then every
+//! `watchdog.liveness_check_periods` periods while commands stay missing, the plant asks whether
+//! the controller process is alive (`peer_alive`, which allocates: fault path only). A dead
+//! controller's stale iceoryx2 resources are removed (`cleanup_dead_nodes`) and the plant keeps
+//! running on its deadlines, holding or releasing as the scenario says, until a new controller
+//! connects to the same services and answers: the run resumes, and the run still lasts
+//! `run.duration_s` (a lost controller does not stop or extend it). In lock-step the plant waits
+//! for the answer, checking the controller's liveness every 100 ms; a dead controller is cleaned
+//! up and the plant waits for a new one, sends the current sample again when it connects, and
+//! goes on. A controller that left cleanly (SIGTERM, an error) is waited for in the same way.
+//! The wait is bounded by `controller_loss_timeout` (default 5 s); after it, or when the run
+//! ends with the controller still lost, the run ends with [`RunError::ControllerGone`].
+//! `exit_on_controller_loss` ends it at once (the behaviour before crash recovery).
+//!
+//! # Faults
+//!
+//! See [`crate::faults`]. In lock-step the plant does not wait for an answer to a sample it
+//! dropped, delayed or corrupted (the controller cannot answer a sample it never got or cannot
+//! decode): the period passes with the previous command held, as in real time.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -16,14 +50,19 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use grasp_design::scenario::{Scenario, TimeoutAction};
+use std::collections::VecDeque;
+
+use grasp_design::scenario::{FaultKind, FaultSpec, Scenario, TimeoutAction, SAFE_HOLD_FLAG};
 use grasp_ipc::{
-    rt, CommandSample, LinkError, PlantLink, SensorSample, WaitMode, CONTACT1_SLIPPING,
-    CONTACT1_TOUCHING, CONTACT2_SLIPPING, CONTACT2_TOUCHING, END_OF_RUN,
+    cleanup_dead_nodes, rt, CommandSample, DecodeError, LinkError, PlantLink, SensorSample,
+    WaitMode, CONTACT1_SLIPPING, CONTACT1_TOUCHING, CONTACT2_SLIPPING, CONTACT2_TOUCHING,
+    END_OF_RUN,
 };
 use hdrhistogram::Histogram;
 
 use crate::dynamics::{Plant, PlantParams};
+use crate::faults::Injector;
+use crate::health::{peak_rss_kb, Event, EventKind, EventLog};
 use crate::sensor::{Rng, SensorModel};
 
 /// Timing mode.
@@ -68,6 +107,44 @@ pub struct RunConfig {
     pub cpu: Option<usize>,
     /// SCHED_FIFO priority to ask for.
     pub fifo: Option<i32>,
+    /// Injected faults (the scenario's and the command line's).
+    pub faults: Vec<FaultSpec>,
+    /// Seed of the fault generator.
+    pub fault_seed: u64,
+    /// Keep the trajectory (off for long soak runs: memory stays flat).
+    pub record_trajectory: bool,
+    /// End the run when the controller is lost instead of waiting for a new one.
+    pub exit_on_controller_loss: bool,
+    /// How long to wait for a new controller after a loss before the run ends with
+    /// [`RunError::ControllerGone`] (`None`: real time, until the run's end; lock-step, until
+    /// a signal).
+    pub controller_loss_timeout: Option<Duration>,
+}
+
+impl RunConfig {
+    /// A configuration with the scenario's faults, trajectory recording on, and the given
+    /// essentials; the rest at their defaults (no pinning, no SCHED_FIFO, 10 s peer timeout).
+    pub fn new(scenario: Scenario, run_id: &str, wait: WaitMode, mode: Mode) -> Self {
+        let faults = scenario.faults.specs().unwrap_or_default();
+        let fault_seed = scenario.faults.seed;
+        Self {
+            scenario,
+            run_id: run_id.to_owned(),
+            wait,
+            mode,
+            out_dir: None,
+            label: "plant-sim".into(),
+            progress: false,
+            peer_timeout: Duration::from_secs(10),
+            cpu: None,
+            fifo: None,
+            faults,
+            fault_seed,
+            record_trajectory: true,
+            exit_on_controller_loss: false,
+            controller_loss_timeout: Some(Duration::from_secs(5)),
+        }
+    }
 }
 
 /// Why a run failed.
@@ -188,7 +265,7 @@ pub struct Outcome {
     pub late_commands: u64,
     /// Command timeouts (late periods in a row reaching the limit).
     pub command_timeouts: u64,
-    /// Commands answering an older sample, dropped.
+    /// Commands answering another sample than the current one (not safe holds), dropped.
     pub stale_commands: u64,
     /// Slip events over both contacts.
     pub slip_events: u64,
@@ -202,7 +279,37 @@ pub struct Outcome {
     pub wakeup_lateness_ns: Histogram<u64>,
     /// Real time: periods whose sample went out a whole period or more after its deadline.
     pub deadline_misses: u64,
-    /// The trajectory.
+    /// Periods in which each fault acted, indexed like `FaultKind::ALL`.
+    pub faults_injected: [u64; 6],
+    /// Delays not injected because the queue of held-back samples was full.
+    pub delay_skipped: u64,
+    /// Commands refused by reason: non-finite, bad magic, wrong kind.
+    pub refused_commands: [u64; 3],
+    /// Safe-hold commands applied as the answer to their sample.
+    pub hold_commands: u64,
+    /// Safe-hold heartbeats applied (real time, controller's sensor stale).
+    pub heartbeat_holds: u64,
+    /// Lock-step: safe-hold heartbeats not applied (the answer to the sample follows).
+    pub ignored_heartbeats: u64,
+    /// Commands answering a sample that was already answered (a duplicate answered twice).
+    pub repeat_answers: u64,
+    /// Controller losses (left or found dead).
+    pub controller_losses: u64,
+    /// Controller reconnections after a loss.
+    pub controller_returns: u64,
+    /// Sensor samples the transport failed to send.
+    pub send_errors: u64,
+    /// Command timeouts and controller losses that ended with a valid command.
+    pub recoveries: u64,
+    /// Longest time from a command timeout or controller loss to the next valid command, ns.
+    pub max_recover_ns: u64,
+    /// The events kept by the log, in order.
+    pub events: Vec<Event>,
+    /// Events recorded in all.
+    pub events_total: u64,
+    /// Peak resident memory (VmHWM), kB.
+    pub peak_rss_kb: Option<u64>,
+    /// The trajectory (empty when not recorded).
     pub rows: Vec<Row>,
     /// What the OS granted.
     pub grant: rt::RtGrant,
@@ -255,7 +362,7 @@ struct Progress {
 
 impl Progress {
     fn tick(&mut self, i: u64, t_s: f64) {
-        if self.on && i % 64 == 0 && self.last.elapsed() >= Duration::from_millis(200) {
+        if self.on && i.is_multiple_of(64) && self.last.elapsed() >= Duration::from_millis(200) {
             self.last = Instant::now();
             eprint!(
                 "\r{}: cycle {i}/{} (t = {t_s:.3} s, {:.0}%)   ",
@@ -288,6 +395,236 @@ fn sleep_until(deadline: Instant) {
     }
 }
 
+/// Most samples held back at once by the `delay` fault (preallocated; more are not delayed).
+const DELAY_QUEUE: usize = 64;
+
+/// Slice of the lock-step wait between two liveness checks of the controller.
+const LOCKSTEP_SLICE: Duration = Duration::from_millis(100);
+
+/// Real time, event wait mode: the plant polls for the answer (spinning for `POLL_SPIN` after
+/// the send, when the answer usually comes, then `try_recv` and a sleep of `POLL_SLEEP`) instead
+/// of blocking on the event. iceoryx2's event wait times out through the socket
+/// receive timeout, which the kernel rounds up to its tick (4 ms at HZ=250: a 1 ms timeout takes
+/// about 8 ms), so a blocking wait for a command that does not come would overrun the next
+/// deadline by several periods.
+const POLL_SLEEP: Duration = Duration::from_micros(50);
+const POLL_SPIN: Duration = Duration::from_micros(200);
+
+/// What came back for one sample.
+enum Reply {
+    /// A command answering it (control or safe hold).
+    Answer(CommandSample),
+    /// Lock-step: the answer was refused (not applied); the period goes on with the held
+    /// command.
+    Refused,
+    /// Nothing by the deadline.
+    Nothing,
+}
+
+/// The plant's side of the controller connection: counters, events and the lost state.
+struct Peer {
+    mode: Mode,
+    exit_on_loss: bool,
+    loss_timeout: Option<Duration>,
+    peer_timeout: Duration,
+    lost: bool,
+    lost_since: Instant,
+    /// CLOCK_MONOTONIC ns of the timeout or loss not yet recovered from (0: none).
+    trouble_since_ns: u64,
+    stale: u64,
+    refused: [u64; 3],
+    hold_commands: u64,
+    heartbeat_holds: u64,
+    ignored_heartbeats: u64,
+    answered: Option<u64>,
+    repeat_answers: u64,
+    heartbeat: Option<CommandSample>,
+    losses: u64,
+    returns: u64,
+    recoveries: u64,
+    max_recover_ns: u64,
+    events: EventLog,
+}
+
+impl Peer {
+    fn log(&mut self, kind: EventKind, seq: u64, span_ns: u64) {
+        self.events.push(Event {
+            kind,
+            t_ns: rt::monotonic_ns(),
+            seq,
+            span_ns,
+        });
+    }
+
+    fn trouble(&mut self) {
+        if self.trouble_since_ns == 0 {
+            self.trouble_since_ns = rt::monotonic_ns().max(1);
+        }
+    }
+
+    /// The controller is gone: clean up a dead one, and either end the run or carry on.
+    fn lose(&mut self, seq: u64, dead: bool) -> Result<(), RunError> {
+        if self.lost {
+            return Ok(());
+        }
+        if dead {
+            cleanup_dead_nodes();
+        }
+        self.lost = true;
+        self.lost_since = Instant::now();
+        self.losses += 1;
+        self.trouble();
+        self.log(EventKind::ControllerLost { dead }, seq, 0);
+        if self.exit_on_loss {
+            return Err(RunError::ControllerGone { seq });
+        }
+        Ok(())
+    }
+
+    /// While lost: has a new controller connected?
+    fn check_back(&mut self, link: &PlantLink, seq: u64) -> bool {
+        if self.lost && link.peer_connected() {
+            self.lost = false;
+            self.returns += 1;
+            self.log(EventKind::ControllerBack, seq, 0);
+            return true;
+        }
+        false
+    }
+
+    fn recovered(&mut self, seq: u64) {
+        if self.trouble_since_ns != 0 {
+            let span = rt::monotonic_ns().saturating_sub(self.trouble_since_ns);
+            self.recoveries += 1;
+            self.max_recover_ns = self.max_recover_ns.max(span);
+            self.trouble_since_ns = 0;
+            self.log(EventKind::Recovered, seq, span);
+        }
+    }
+
+    fn refuse(&mut self, e: &DecodeError) -> Result<(), RunError> {
+        let i = match e {
+            DecodeError::NonFinite { .. } => 0,
+            DecodeError::BadMagic { .. } => 1,
+            DecodeError::WrongKind { .. } => 2,
+            DecodeError::VersionMismatch { .. } => {
+                return Err(RunError::Link(LinkError::Decode(*e)));
+            }
+        };
+        if let Some(c) = self.refused.get_mut(i) {
+            *c += 1;
+        }
+        Ok(())
+    }
+
+    /// The loss has lasted longer than the loss timeout.
+    fn gave_up(&self) -> bool {
+        self.lost
+            && self
+                .loss_timeout
+                .is_some_and(|t| self.lost_since.elapsed() >= t)
+    }
+
+    /// Waits until `until` for the answer to sample `seq`. In lock-step, `until` is extended
+    /// while the controller is lost (the loss timeout bounds the wait then).
+    #[allow(clippy::too_many_arguments)]
+    fn wait(
+        &mut self,
+        link: &mut PlantLink,
+        seq: u64,
+        sample: &SensorSample,
+        mut until: Instant,
+        latency: &mut Histogram<u64>,
+        sent: Instant,
+        stop: &AtomicBool,
+    ) -> Result<Reply, RunError> {
+        self.heartbeat = None;
+        loop {
+            if self.gave_up() {
+                return Err(RunError::ControllerGone { seq });
+            }
+            let now = Instant::now();
+            if self.lost && self.mode == Mode::Lockstep {
+                if rt::terminated(stop) {
+                    return Err(RunError::Interrupted { cycles: seq });
+                }
+                until = now + LOCKSTEP_SLICE;
+            }
+            if now >= until {
+                return Ok(Reply::Nothing);
+            }
+            if self.lost {
+                if self.check_back(link, seq) {
+                    if self.mode == Mode::Lockstep {
+                        // Our history reaches the new controller with this send.
+                        let _ = link.send(*sample);
+                        until = Instant::now() + self.peer_timeout;
+                    }
+                    continue;
+                }
+                std::thread::sleep((until - now).min(Duration::from_micros(500)));
+                continue;
+            }
+            let got = match self.mode {
+                Mode::Lockstep => link.recv_timeout((until - now).min(LOCKSTEP_SLICE)),
+                Mode::RealTime if link.wait_mode() == WaitMode::Event => match link.try_recv() {
+                    // Its ports left the services: gone cleanly (a dead peer keeps them until
+                    // it is cleaned up). Two atomic loads.
+                    Ok(None) if !link.peer_connected() => Err(LinkError::PeerGone),
+                    Ok(None) => {
+                        if sent.elapsed() < POLL_SPIN {
+                            std::hint::spin_loop();
+                        } else {
+                            std::thread::sleep((until - now).min(POLL_SLEEP));
+                        }
+                        continue;
+                    }
+                    other => other,
+                },
+                Mode::RealTime => link.recv_timeout(until - now),
+            };
+            match got {
+                Ok(Some(c)) => {
+                    let hold = c.flags & SAFE_HOLD_FLAG != 0;
+                    if !hold && self.answered.is_some_and(|a| a == c.seq) {
+                        // A second answer to a sample already answered (never expected).
+                        self.repeat_answers += 1;
+                    }
+                    if c.seq == seq {
+                        let _ = latency.record((sent.elapsed().as_nanos() as u64).max(1));
+                        self.hold_commands += u64::from(hold);
+                        self.answered = Some(seq);
+                        return Ok(Reply::Answer(c));
+                    }
+                    if hold && c.seq < seq && self.mode == Mode::RealTime {
+                        self.heartbeat_holds += 1;
+                        self.heartbeat = Some(c);
+                    } else if hold && c.seq < seq {
+                        // Lock-step: a heartbeat of a controller that found us slow; the
+                        // answer to this sample follows.
+                        self.ignored_heartbeats += 1;
+                    } else {
+                        self.stale += 1;
+                    }
+                }
+                Ok(None) => {
+                    if self.mode == Mode::Lockstep && !link.peer_alive() {
+                        self.lose(seq, true)?;
+                    }
+                }
+                Err(LinkError::PeerGone) => self.lose(seq, false)?,
+                Err(LinkError::Decode(e)) => {
+                    self.refuse(&e)?;
+                    if self.mode == Mode::Lockstep {
+                        return Ok(Reply::Refused);
+                    }
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+}
+
 /// Runs the plant side of one run.
 pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
     let s = &cfg.scenario;
@@ -301,9 +638,12 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         .validate()
         .map_err(|e| RunError::Params(e.to_string()))?;
     let mut rng = Rng::new(s.plant.seed);
+    let mut faults = Injector::new(cfg.faults.clone(), cfg.fault_seed);
     let cycles = s.cycles();
     let period = s.period_s();
     let substeps = s.plant.substeps;
+    let timeout_periods = s.plant.command_timeout_periods;
+    let liveness_periods = u64::from(s.watchdog.liveness_check_periods.max(1));
     let mut link = PlantLink::open(&cfg.run_id, cfg.wait)?;
     let grant = rt::setup(cfg.cpu, cfg.fifo);
     for r in &grant.refusals {
@@ -311,7 +651,11 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
     }
     link.wait_for_peer(cfg.peer_timeout)?;
 
-    let mut rows: Vec<Row> = Vec::with_capacity(cycles as usize + 1);
+    let mut rows: Vec<Row> = if cfg.record_trajectory {
+        Vec::with_capacity(cycles as usize + 1)
+    } else {
+        Vec::new()
+    };
     let mut latency = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
         .map_err(|e| RunError::Output(format!("histogram: {e}")))?;
     let mut lateness = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
@@ -323,10 +667,40 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         total: cycles,
         last: Instant::now(),
     };
-    let (mut late, mut timeouts, mut stale, mut late_run) = (0u64, 0u64, 0u64, 0u32);
+    let mut peer = Peer {
+        mode: cfg.mode,
+        exit_on_loss: cfg.exit_on_controller_loss,
+        loss_timeout: cfg.controller_loss_timeout,
+        peer_timeout: cfg.peer_timeout,
+        lost: false,
+        lost_since: Instant::now(),
+        trouble_since_ns: 0,
+        stale: 0,
+        refused: [0; 3],
+        hold_commands: 0,
+        heartbeat_holds: 0,
+        ignored_heartbeats: 0,
+        answered: None,
+        repeat_answers: 0,
+        heartbeat: None,
+        losses: 0,
+        returns: 0,
+        recoveries: 0,
+        max_recover_ns: 0,
+        events: EventLog::default(),
+    };
+    let (mut late, mut timeouts, mut late_run) = (0u64, 0u64, 0u32);
+    let mut send_errors = 0u64;
     let mut held = CommandFields::default();
     let mut touching = [true; 2];
     let mut slipping = [false; 2];
+    let mut delayed: VecDeque<(u64, SensorSample)> = VecDeque::with_capacity(DELAY_QUEUE);
+    let mut delay_skipped = 0u64;
+    let mut frozen: Option<([f64; 6], u64)> = None;
+    let mut last_faults = crate::faults::PeriodFaults::default();
+    let mut last_windows = [false; 6];
+    let mut stuck_forces = [0.0; 4];
+    let mut last_applied = [0.0; 4];
     let period_d = Duration::from_secs_f64(period);
     let t0 = Instant::now() + Duration::from_millis(5);
     for seq in 0..cycles {
@@ -342,79 +716,161 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
                 misses += 1;
             }
         }
-        let state = plant.state();
-        let measured = sensor.measure(&state, &mut rng);
-        let sample =
-            SensorSample::new(seq, rt::monotonic_ns(), measured, flags(touching, slipping));
-        let sent = Instant::now();
-        link.send(sample)?;
-        // Wait for the answer to this sample.
-        let wait_until = match cfg.mode {
-            Mode::Lockstep => sent + cfg.peer_timeout,
-            Mode::RealTime => deadline + period_d,
+        let t_s = seq as f64 * period;
+        let pf = if faults.is_empty() {
+            crate::faults::PeriodFaults::default()
+        } else {
+            faults.decide(t_s)
         };
-        let mut answer = None;
-        loop {
-            let now = Instant::now();
-            if now >= wait_until {
-                break;
-            }
-            match link.recv_timeout(wait_until - now) {
-                Ok(Some(c)) if c.seq == seq => {
-                    let dt = sent.elapsed().as_nanos() as u64;
-                    let _ = latency.record(dt.max(1));
-                    answer = Some(c);
-                    break;
-                }
-                Ok(Some(_)) => stale += 1,
-                Ok(None) => {
-                    if !link.peer_alive() {
-                        return Err(RunError::ControllerGone { seq });
-                    }
-                }
-                Err(LinkError::PeerGone) => return Err(RunError::ControllerGone { seq }),
-                Err(e) => return Err(e.into()),
+        let windows = faults.windows_at(t_s);
+        for ((kind, was), now) in FaultKind::ALL.into_iter().zip(last_windows).zip(windows) {
+            match (was, now) {
+                (false, true) => peer.log(EventKind::FaultStart(kind), seq, 0),
+                (true, false) => peer.log(EventKind::FaultEnd(kind), seq, 0),
+                _ => {}
             }
         }
-        let is_late = answer.is_none();
-        match answer {
-            Some(c) => {
+        last_windows = windows;
+        let state = plant.state();
+        // Always measure (the noise generator advances as without faults).
+        let fresh = (sensor.measure(&state, &mut rng), rt::monotonic_ns());
+        let (measured, time_ns) = match (pf.freeze, frozen) {
+            (true, Some(f)) => f,
+            _ => {
+                frozen = Some(fresh);
+                fresh
+            }
+        };
+        let mut sample = SensorSample::new(seq, time_ns, measured, flags(touching, slipping));
+        if let Some(i) = pf.nan {
+            if let Some(v) = sample.state.get_mut(i) {
+                *v = f64::NAN;
+            }
+        }
+        if peer.lost {
+            peer.check_back(&link, seq);
+        }
+        let sent = Instant::now();
+        let mut sent_now = false;
+        if pf.drop {
+        } else if let Some(k) = pf.delay.filter(|_| delayed.len() < DELAY_QUEUE) {
+            delayed.push_back((seq + u64::from(k), sample));
+        } else {
+            if pf.delay.is_some() {
+                delay_skipped += 1;
+            }
+            send_errors += u64::from(link.send(sample).is_err());
+            if pf.duplicate {
+                send_errors += u64::from(link.send(sample).is_err());
+            }
+            sent_now = true;
+        }
+        while delayed.front().is_some_and(|(due, _)| *due <= seq) {
+            if let Some((_, d)) = delayed.pop_front() {
+                send_errors += u64::from(link.send(d).is_err());
+            }
+        }
+        // Wait for the answer to this sample.
+        let expect = sent_now && pf.nan.is_none();
+        let reply = match cfg.mode {
+            Mode::Lockstep if !expect => Reply::Nothing,
+            Mode::Lockstep => {
+                let r = peer.wait(
+                    &mut link,
+                    seq,
+                    &sample,
+                    sent + cfg.peer_timeout,
+                    &mut latency,
+                    sent,
+                    stop,
+                )?;
+                if matches!(r, Reply::Nothing) {
+                    return Err(if link.peer_alive() {
+                        RunError::ControllerSilent { seq }
+                    } else {
+                        RunError::ControllerGone { seq }
+                    });
+                }
+                r
+            }
+            Mode::RealTime => peer.wait(
+                &mut link,
+                seq,
+                &sample,
+                deadline + period_d,
+                &mut latency,
+                sent,
+                stop,
+            )?,
+        };
+        let mut is_late = false;
+        match reply {
+            Reply::Answer(c) => {
                 held = CommandFields::from(&c);
                 late_run = 0;
+                peer.recovered(seq);
             }
-            None if cfg.mode == Mode::Lockstep => {
-                return Err(if link.peer_alive() {
-                    RunError::ControllerSilent { seq }
-                } else {
-                    RunError::ControllerGone { seq }
-                });
-            }
-            None => {
-                late += 1;
-                late_run += 1;
-                if late_run == s.plant.command_timeout_periods {
-                    timeouts += 1;
+            Reply::Nothing if peer.heartbeat.is_some() => {
+                if let Some(c) = peer.heartbeat.take() {
+                    held = CommandFields::from(&c);
                 }
-                if late_run >= s.plant.command_timeout_periods
+                late_run = 0;
+                peer.recovered(seq);
+            }
+            Reply::Refused | Reply::Nothing => {
+                is_late = true;
+                late += 1;
+                late_run = late_run.saturating_add(1);
+                if late_run == timeout_periods {
+                    timeouts += 1;
+                    peer.trouble();
+                    peer.log(EventKind::CommandTimeout, seq, 0);
+                }
+                let since = u64::from(late_run.saturating_sub(timeout_periods));
+                if cfg.mode == Mode::RealTime
+                    && late_run >= timeout_periods
+                    && !peer.lost
+                    && since.is_multiple_of(liveness_periods)
+                    && !link.peer_alive()
+                {
+                    peer.lose(seq, true)?;
+                }
+                if late_run >= timeout_periods
                     && s.plant.on_command_timeout == TimeoutAction::Release
                 {
-                    held.forces_n = [0.0; 4];
+                    held = CommandFields::default();
                 }
             }
         }
-        let rep = plant.step(held.forces_n, period, substeps);
+        if pf.stuck && !last_faults.stuck {
+            stuck_forces = last_applied;
+        }
+        let apply = if pf.stuck {
+            stuck_forces
+        } else {
+            held.forces_n
+        };
+        last_applied = apply;
+        last_faults = pf;
+        let rep = plant.step(apply, period, substeps);
         touching = rep.touching;
         slipping = rep.slipping;
-        rows.push(Row {
-            t_s: seq as f64 * period,
-            state,
-            command: held,
-            applied_n: rep.applied_n,
-            touching,
-            slipping,
-            late: is_late,
-        });
-        progress.tick(seq, seq as f64 * period);
+        if cfg.record_trajectory {
+            rows.push(Row {
+                t_s,
+                state,
+                command: held,
+                applied_n: rep.applied_n,
+                touching,
+                slipping,
+                late: is_late,
+            });
+        }
+        progress.tick(seq, t_s);
+    }
+    if peer.lost {
+        // The run ended without its controller.
+        return Err(RunError::ControllerGone { seq: cycles });
     }
     // Tell the controller the run is over.
     let end = SensorSample::new(cycles, rt::monotonic_ns(), plant.state(), END_OF_RUN);
@@ -425,13 +881,28 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         cycles,
         late_commands: late,
         command_timeouts: timeouts,
-        stale_commands: stale,
+        stale_commands: peer.stale,
         slip_events: c.total_slip_events(),
         contact_losses: c.total_contact_losses(),
         saturations: c.total_saturations(),
         latency_ns: latency,
         wakeup_lateness_ns: lateness,
         deadline_misses: misses,
+        faults_injected: faults.injected,
+        delay_skipped,
+        refused_commands: peer.refused,
+        hold_commands: peer.hold_commands,
+        heartbeat_holds: peer.heartbeat_holds,
+        ignored_heartbeats: peer.ignored_heartbeats,
+        repeat_answers: peer.repeat_answers,
+        controller_losses: peer.losses,
+        controller_returns: peer.returns,
+        send_errors,
+        recoveries: peer.recoveries,
+        max_recover_ns: peer.max_recover_ns,
+        events: peer.events.to_vec(),
+        events_total: peer.events.total(),
+        peak_rss_kb: peak_rss_kb(),
         rows,
         grant,
     })
@@ -478,6 +949,19 @@ pub fn write_trajectory(path: &Path, rows: &[Row]) -> Result<(), RunError> {
 pub fn summary_json(cfg: &RunConfig, o: &Outcome) -> serde_json::Value {
     let h = &o.latency_ns;
     let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+    let mut injected = serde_json::Map::new();
+    for (k, n) in FaultKind::ALL.iter().zip(o.faults_injected) {
+        injected.insert(k.name().into(), n.into());
+    }
+    let events: Vec<serde_json::Value> = o
+        .events
+        .iter()
+        .map(|e| {
+            serde_json::json!({
+                "kind": e.kind.name(), "t_ns": e.t_ns, "seq": e.seq, "span_ns": e.span_ns,
+            })
+        })
+        .collect();
     serde_json::json!({
         "scenario": cfg.scenario.name,
         "mode": cfg.mode.name(),
@@ -494,6 +978,34 @@ pub fn summary_json(cfg: &RunConfig, o: &Outcome) -> serde_json::Value {
             "max": h.max() as f64 / 1000.0, "samples": h.len(),
         },
         "deadline_misses": o.deadline_misses,
+        "faults": {
+            "seed": cfg.fault_seed,
+            "specs": cfg.faults.iter().map(|f| f.to_string()).collect::<Vec<_>>(),
+            "injected": injected,
+            "delay_skipped": o.delay_skipped,
+        },
+        "refused_commands": {
+            "non_finite": o.refused_commands[0], "bad_magic": o.refused_commands[1],
+            "wrong_kind": o.refused_commands[2],
+            "total": o.refused_commands.iter().sum::<u64>(),
+        },
+        "hold_commands": o.hold_commands,
+        "heartbeat_holds": o.heartbeat_holds,
+        "ignored_heartbeats": o.ignored_heartbeats,
+        "repeat_answers": o.repeat_answers,
+        "controller": {
+            "losses": o.controller_losses, "returns": o.controller_returns,
+            "recoveries": o.recoveries,
+            "max_recover_ms": o.max_recover_ns as f64 / 1e6,
+        },
+        "send_errors": o.send_errors,
+        "events": events,
+        "events_total": o.events_total,
+        "peak_rss_kb": o.peak_rss_kb,
+        "on_command_timeout": match cfg.scenario.plant.on_command_timeout {
+            TimeoutAction::Hold => "hold", TimeoutAction::Release => "release",
+        },
+        "command_timeout_periods": cfg.scenario.plant.command_timeout_periods,
         "wakeup_lateness_us": {
             "p50": o.wakeup_lateness_ns.value_at_quantile(0.5) as f64 / 1000.0,
             "p99": o.wakeup_lateness_ns.value_at_quantile(0.99) as f64 / 1000.0,
@@ -513,7 +1025,9 @@ pub fn summary_json(cfg: &RunConfig, o: &Outcome) -> serde_json::Value {
 pub fn write_outputs(dir: &Path, cfg: &RunConfig, o: &Outcome) -> Result<(), RunError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| RunError::Output(format!("{}: {e}", dir.display())))?;
-    write_trajectory(&dir.join("trajectory.csv"), &o.rows)?;
+    if cfg.record_trajectory {
+        write_trajectory(&dir.join("trajectory.csv"), &o.rows)?;
+    }
     let p = dir.join("plant-summary.json");
     let mut f =
         std::fs::File::create(&p).map_err(|e| RunError::Output(format!("{}: {e}", p.display())))?;

@@ -9,13 +9,23 @@ use grasp_core::policy::GripPolicy;
 use grasp_design::scenario::Scenario;
 use grasp_ipc::{rt, WaitMode};
 use rt_loop::control::{self, LoopConfig, LoopError};
+use rt_loop::supervisor::SupervisorConfig;
 
 /// The real-time grasp controller. Loads and validates the scenario, designs and verifies its
 /// LQR gain (and checks it against the table grasp-core embeds), locks memory, pins to a CPU and
 /// asks for SCHED_FIFO when permitted (saying once when not), then answers each sensor sample
 /// from plant-sim with a fingertip command: U = U_ff - K (X - X_target), its equilibrating
-/// part, and the internal force of the grip policy. Ends when the plant ends the run or leaves,
-/// or on SIGINT/SIGTERM, and prints a report.
+/// part, and the internal force of the grip policy. Ends when the plant ends the run, or on
+/// SIGINT/SIGTERM, and prints a report.
+///
+/// Bad input: samples that are non-finite, out of the scenario's [watchdog] ranges or frozen are
+/// refused (counted by reason) and answered with the safe hold; duplicates and reordered samples
+/// are not answered; gaps are counted. The sensor watchdog declares the sensor stale after
+/// --stale-after-periods periods without a fresh sample and publishes the safe hold each period
+/// (the last equilibrating force frozen, plus the last feasible squeeze) until fresh samples
+/// return. When the plant process dies (kill -9) or leaves, rt-loop removes its stale iceoryx2
+/// resources, keeps the safe state and waits for a new plant for --plant-loss-timeout-s; a
+/// restarted plant-sim with the same --run-id reconnects and control resumes.
 ///
 /// Start the plant with the same --run-id, in any order:
 ///   rt-loop scenarios/paper.toml --run-id demo1
@@ -46,6 +56,19 @@ struct Args {
     /// Write the report (JSON) to this file.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Sensor watchdog: stale after this many periods without a fresh sample (or this many
+    /// refused samples in a row). Overrides the scenario's watchdog.stale_after_periods
+    /// (default 3).
+    #[arg(long)]
+    stale_after_periods: Option<u32>,
+    /// End with "PlantGone" as soon as the plant process is lost, instead of waiting for a new
+    /// one (the behaviour before crash recovery).
+    #[arg(long)]
+    exit_on_plant_loss: bool,
+    /// Seconds to wait for a new plant after the plant process was lost (killed, crashed or
+    /// gone without ending its run); then end with "PlantGone". 0 waits until a signal.
+    #[arg(long, default_value_t = 5.0)]
+    plant_loss_timeout_s: f64,
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -77,6 +100,16 @@ fn main() -> ExitCode {
     if !(a.peer_timeout_s.is_finite() && a.peer_timeout_s > 0.0) {
         return fail(2, "--peer-timeout-s must be a number > 0");
     }
+    if !(a.plant_loss_timeout_s.is_finite() && a.plant_loss_timeout_s >= 0.0) {
+        return fail(2, "--plant-loss-timeout-s must be a number >= 0");
+    }
+    let mut supervisor = SupervisorConfig::from_scenario(&scenario);
+    if let Some(n) = a.stale_after_periods {
+        if n == 0 || n > 100_000 {
+            return fail(2, "--stale-after-periods must be 1 to 100000");
+        }
+        supervisor.stale_after_periods = n;
+    }
     let spec = match control::build_spec(&scenario) {
         Ok(s) => s,
         Err(e) => return fail(2, e),
@@ -105,6 +138,10 @@ fn main() -> ExitCode {
         peer_timeout: Duration::from_secs_f64(a.peer_timeout_s),
         cpu: a.cpu,
         fifo: (a.fifo > 0).then_some(a.fifo),
+        supervisor,
+        exit_on_plant_loss: a.exit_on_plant_loss,
+        plant_loss_timeout: (a.plant_loss_timeout_s > 0.0)
+            .then(|| Duration::from_secs_f64(a.plant_loss_timeout_s)),
     };
     match control::serve(&ctrl, &cfg, &stop) {
         Ok(rep) => {
@@ -114,6 +151,17 @@ fn main() -> ExitCode {
                     return fail(1, format!("{}: {e}", p.display()));
                 }
             }
+            let c = &rep.supervisor;
+            eprintln!(
+                "rt-loop: {} refused, {} gaps, {} duplicates, {} reordered, {} stale spells, {} recoveries, {} plant losses",
+                rep.rejected_samples,
+                c.gaps,
+                c.duplicates,
+                c.reordered,
+                c.stale_transitions,
+                c.recoveries,
+                c.plant_losses
+            );
             eprintln!(
                 "rt-loop: {} cycles ({:?}), compute p50 {} ns, p99 {} ns, max {} ns; {}",
                 rep.cycles,

@@ -1,0 +1,145 @@
+//! What the plant saw of the controller and of the injected faults: a fixed-size event log
+//! written in the loop without allocating, and the process's peak memory.
+
+use grasp_design::scenario::FaultKind;
+
+/// Events kept: the first half and the last half of this many; the rest are counted.
+pub const EVENT_CAPACITY: usize = 256;
+
+const HALF: usize = EVENT_CAPACITY / 2;
+
+/// What happened.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EventKind {
+    /// `command_timeout_periods` periods in a row without a command: hold or release.
+    CommandTimeout,
+    /// The controller process is gone (`dead`: found dead by iceoryx2's node liveness and its
+    /// stale resources removed; otherwise it left the service).
+    ControllerLost {
+        /// Found dead rather than gone cleanly.
+        dead: bool,
+    },
+    /// A controller process connected again.
+    ControllerBack,
+    /// The first valid command after a timeout or a loss.
+    Recovered,
+    /// A fault window began.
+    FaultStart(FaultKind),
+    /// A fault window ended.
+    FaultEnd(FaultKind),
+}
+
+impl EventKind {
+    /// The name used in reports.
+    pub fn name(self) -> String {
+        match self {
+            Self::CommandTimeout => "command_timeout".into(),
+            Self::ControllerLost { dead: true } => "controller_dead".into(),
+            Self::ControllerLost { dead: false } => "controller_left".into(),
+            Self::ControllerBack => "controller_back".into(),
+            Self::Recovered => "recovered".into(),
+            Self::FaultStart(k) => format!("{}_start", k.name()),
+            Self::FaultEnd(k) => format!("{}_end", k.name()),
+        }
+    }
+}
+
+/// One event: what, when (CLOCK_MONOTONIC ns, comparable across the machine's processes), in
+/// which period, and for `Recovered` how long since the timeout or loss (ns).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Event {
+    /// What happened.
+    pub kind: EventKind,
+    /// When, CLOCK_MONOTONIC ns.
+    pub t_ns: u64,
+    /// The period (sample sequence number).
+    pub seq: u64,
+    /// For `Recovered`: ns since the timeout or loss; 0 otherwise.
+    pub span_ns: u64,
+}
+
+/// The fixed-size event log.
+#[derive(Clone, Debug)]
+pub struct EventLog {
+    first: [Option<Event>; HALF],
+    last: [Option<Event>; HALF],
+    total: u64,
+}
+
+impl Default for EventLog {
+    fn default() -> Self {
+        Self {
+            first: [None; HALF],
+            last: [None; HALF],
+            total: 0,
+        }
+    }
+}
+
+impl EventLog {
+    /// Records an event (constant time, no allocation).
+    pub fn push(&mut self, e: Event) {
+        let n = self.total as usize;
+        if n < HALF {
+            if let Some(slot) = self.first.get_mut(n) {
+                *slot = Some(e);
+            }
+        } else if let Some(slot) = self.last.get_mut((n - HALF) % HALF) {
+            *slot = Some(e);
+        }
+        self.total += 1;
+    }
+
+    /// Events recorded in all.
+    pub fn total(&self) -> u64 {
+        self.total
+    }
+
+    /// The kept events in order (allocates: call after the loop).
+    pub fn to_vec(&self) -> Vec<Event> {
+        let mut v: Vec<Event> = self.first.iter().flatten().copied().collect();
+        let n = self.total as usize;
+        if n > HALF {
+            let m = n - HALF;
+            let start = if m > HALF { m % HALF } else { 0 };
+            for i in 0..m.min(HALF) {
+                if let Some(Some(e)) = self.last.get((start + i) % HALF) {
+                    v.push(*e);
+                }
+            }
+        }
+        v
+    }
+}
+
+/// Peak resident set size of this process (`VmHWM` in /proc/self/status), kB.
+pub fn peak_rss_kb() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_keeps_the_first_and_last_events() {
+        let mut log = EventLog::default();
+        for i in 0..600u64 {
+            log.push(Event {
+                kind: EventKind::CommandTimeout,
+                t_ns: i,
+                seq: i,
+                span_ns: 0,
+            });
+        }
+        let v = log.to_vec();
+        assert_eq!(v.len(), EVENT_CAPACITY);
+        assert_eq!(v[0].t_ns, 0);
+        assert_eq!(v[HALF - 1].t_ns, HALF as u64 - 1);
+        assert_eq!(v[HALF].t_ns, 600 - HALF as u64);
+        assert_eq!(v[EVENT_CAPACITY - 1].t_ns, 599);
+        assert!(peak_rss_kb().is_some_and(|k| k > 0));
+    }
+}

@@ -1,0 +1,169 @@
+//! A fixed-size record of the loop's transitions (stale, recovered, plant lost, ...): written
+//! from inside the loop without allocating or logging, printed after it.
+
+/// How many events the log keeps: the first [`EVENT_CAPACITY`]` / 2` and the last
+/// [`EVENT_CAPACITY`]` / 2`; the events in between are counted, not kept.
+pub const EVENT_CAPACITY: usize = 256;
+
+const HALF: usize = EVENT_CAPACITY / 2;
+
+/// Why the sensor was declared stale.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StaleCause {
+    /// No fresh, valid sample for `stale_after_periods` periods of the controller's clock.
+    Timeout,
+    /// `stale_after_periods` samples in a row were refused (non-finite, out of range, frozen).
+    Refused,
+    /// The plant process left or died.
+    PlantLost,
+}
+
+/// What happened.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EventKind {
+    /// The sensor went stale: safe hold from here.
+    Stale(StaleCause),
+    /// A fresh, valid sample arrived after a stale spell: back to control.
+    Recovered,
+    /// The plant's samples restarted from a lower sequence number with a later time stamp: a
+    /// restarted plant process.
+    SeqRestart,
+    /// The plant process is gone (`dead`: found dead by iceoryx2's node liveness and cleaned
+    /// up; otherwise it left the service).
+    PlantLost {
+        /// Found dead (crashed, killed), rather than gone cleanly.
+        dead: bool,
+    },
+    /// A plant process connected again after a loss.
+    PlantBack,
+}
+
+impl EventKind {
+    /// The name used in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Stale(StaleCause::Timeout) => "stale_timeout",
+            Self::Stale(StaleCause::Refused) => "stale_refused",
+            Self::Stale(StaleCause::PlantLost) => "stale_plant_lost",
+            Self::Recovered => "recovered",
+            Self::SeqRestart => "seq_restart",
+            Self::PlantLost { dead: true } => "plant_dead",
+            Self::PlantLost { dead: false } => "plant_left",
+            Self::PlantBack => "plant_back",
+        }
+    }
+}
+
+/// One event: what, when (CLOCK_MONOTONIC, ns, comparable across processes of the machine),
+/// and the last sequence number seen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Event {
+    /// What happened.
+    pub kind: EventKind,
+    /// When, CLOCK_MONOTONIC ns.
+    pub t_ns: u64,
+    /// The last sensor sequence number seen at that time.
+    pub seq: u64,
+    /// For `Stale(Timeout)`: ns since the last fresh sample; for `Recovered`: ns the sensor was
+    /// stale; 0 otherwise.
+    pub span_ns: u64,
+}
+
+/// The fixed-size event log.
+#[derive(Clone, Debug)]
+pub struct EventLog {
+    first: [Option<Event>; HALF],
+    last: [Option<Event>; HALF],
+    total: u64,
+}
+
+impl Default for EventLog {
+    fn default() -> Self {
+        Self {
+            first: [None; HALF],
+            last: [None; HALF],
+            total: 0,
+        }
+    }
+}
+
+impl EventLog {
+    /// Records an event (constant time, no allocation).
+    pub fn push(&mut self, e: Event) {
+        let n = self.total as usize;
+        if n < HALF {
+            if let Some(slot) = self.first.get_mut(n) {
+                *slot = Some(e);
+            }
+        } else if let Some(slot) = self.last.get_mut((n - HALF) % HALF) {
+            *slot = Some(e);
+        }
+        self.total += 1;
+    }
+
+    /// Events recorded in all.
+    pub fn total(&self) -> u64 {
+        self.total
+    }
+
+    /// Events recorded but not kept (between the first and the last half).
+    pub fn dropped(&self) -> u64 {
+        self.total.saturating_sub(EVENT_CAPACITY as u64)
+    }
+
+    /// The kept events in order (allocates: call after the loop).
+    pub fn to_vec(&self) -> Vec<Event> {
+        let mut v: Vec<Event> = self.first.iter().flatten().copied().collect();
+        let n = self.total as usize;
+        if n > HALF {
+            let kept = (n - HALF).min(HALF);
+            let start = if n - HALF > HALF {
+                (n - HALF) % HALF
+            } else {
+                0
+            };
+            for i in 0..kept {
+                if let Some(Some(e)) = self.last.get((start + i) % HALF) {
+                    v.push(*e);
+                }
+            }
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn ev(i: u64) -> Event {
+        Event {
+            kind: EventKind::Recovered,
+            t_ns: i,
+            seq: i,
+            span_ns: 0,
+        }
+    }
+
+    #[test]
+    fn keeps_first_and_last_halves_in_order() {
+        let mut log = EventLog::default();
+        for i in 0..10 {
+            log.push(ev(i));
+        }
+        let v: Vec<u64> = log.to_vec().iter().map(|e| e.t_ns).collect();
+        assert_eq!(v, (0..10).collect::<Vec<_>>());
+        let mut log = EventLog::default();
+        let n = 1000u64;
+        for i in 0..n {
+            log.push(ev(i));
+        }
+        let v: Vec<u64> = log.to_vec().iter().map(|e| e.t_ns).collect();
+        assert_eq!(v.len(), EVENT_CAPACITY);
+        assert_eq!(&v[..HALF], &(0..HALF as u64).collect::<Vec<_>>()[..]);
+        assert_eq!(&v[HALF..], &((n - HALF as u64)..n).collect::<Vec<_>>()[..]);
+        assert_eq!(log.dropped(), n - EVENT_CAPACITY as u64);
+        assert_eq!(log.total(), n);
+    }
+}

@@ -1,0 +1,317 @@
+//! Helpers of the fault tests (tests/tests/faults.rs): the real binaries, child processes killed
+//! when a test fails (their output kept in files, shown on failure), scratch folders, scenario
+//! variants, and reading the reports.
+//!
+//! The binaries are the release builds in the workspace's target folder; build them first with
+//! `cargo build --release --workspace` (scripts/test does).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, dead_code)]
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use serde_json::Value;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The paper scenario.
+pub fn paper() -> PathBuf {
+    root().join("scenarios/paper.toml")
+}
+
+/// The path of a release binary; panics with the command to build it when it is missing.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("current exe");
+    let target = exe
+        .parent()
+        .and_then(Path::parent)
+        .and_then(Path::parent)
+        .expect("target folder")
+        .to_path_buf();
+    let p = target.join("release").join(name);
+    assert!(
+        p.exists(),
+        "{} is missing: run `cargo build --release --workspace` first",
+        p.display()
+    );
+    p
+}
+
+/// CLOCK_MONOTONIC, ns: the clock of the reports' event times.
+pub fn now_ns() -> u64 {
+    grasp_ipc::rt::monotonic_ns()
+}
+
+/// A scratch folder for one test, removed when dropped (kept when the test panicked).
+pub struct Scratch(pub PathBuf);
+
+impl Scratch {
+    /// A new empty folder under the system temp folder.
+    pub fn new(name: &str) -> Self {
+        let p = std::env::temp_dir().join(format!(
+            "grasp-faults-{name}-{}",
+            grasp_ipc::unique_run_id()
+        ));
+        std::fs::create_dir_all(&p).unwrap();
+        Self(p)
+    }
+
+    /// A path inside.
+    pub fn join(&self, p: &str) -> PathBuf {
+        self.0.join(p)
+    }
+
+    /// The paper scenario with extra `[plant]` keys (`plant_keys`, one `key = value` a line)
+    /// and extra sections (`sections`), written here.
+    pub fn scenario(&self, name: &str, plant_keys: &str, sections: &str) -> PathBuf {
+        let text = std::fs::read_to_string(paper()).unwrap();
+        assert!(
+            text.trim_end().ends_with("substeps = 10"),
+            "the paper scenario no longer ends with its [plant] section"
+        );
+        let p = self.0.join(name);
+        std::fs::write(&p, format!("{text}\n{plant_keys}\n\n{sections}\n")).unwrap();
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A child process, killed (SIGKILL) on drop unless it exited; its stdout and stderr go to
+/// files in the scratch folder.
+pub struct Proc {
+    child: Child,
+    name: String,
+    err_path: PathBuf,
+    done: Option<ExitStatus>,
+}
+
+impl Proc {
+    /// Starts `bin` with `args`; output into `<dir>/<name>.out|.err`.
+    pub fn start(dir: &Scratch, name: &str, bin_name: &str, args: &[String]) -> Self {
+        let out = File::create(dir.join(&format!("{name}.out"))).unwrap();
+        let err_path = dir.join(&format!("{name}.err"));
+        let err = File::create(&err_path).unwrap();
+        let child = Command::new(bin(bin_name))
+            .args(args)
+            .env_remove("GRASP_PROTOCOL_VERSION_OVERRIDE")
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
+        Self {
+            child,
+            name: name.to_string(),
+            err_path,
+            done: None,
+        }
+    }
+
+    /// What the process wrote on stderr so far.
+    pub fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.err_path).unwrap_or_default()
+    }
+
+    /// SIGKILL now (no destructor runs in the child); returns the time of the kill.
+    pub fn kill9(&mut self) -> u64 {
+        let t = now_ns();
+        self.child.kill().unwrap();
+        self.done = Some(self.child.wait().unwrap());
+        t
+    }
+
+    /// Waits at most `limit` for the exit; panics (killing it) when it does not exit in time.
+    pub fn wait(&mut self, limit: Duration) -> ExitStatus {
+        if let Some(s) = self.done {
+            return s;
+        }
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                self.done = Some(s);
+                return s;
+            }
+            if start.elapsed() > limit {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                panic!(
+                    "{} did not exit within {limit:?}; stderr:\n{}",
+                    self.name,
+                    self.stderr()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// Waits for a successful exit, panicking with the stderr otherwise.
+    pub fn wait_ok(&mut self, limit: Duration) {
+        let s = self.wait(limit);
+        assert!(
+            s.success(),
+            "{} failed ({s}):\n{}",
+            self.name,
+            self.stderr()
+        );
+    }
+
+    /// Whether it is still running.
+    pub fn running(&mut self) -> bool {
+        self.done.is_none() && self.child.try_wait().unwrap().is_none()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.done.is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// `args` as owned strings.
+pub fn args(a: &[&str]) -> Vec<String> {
+    a.iter().map(|s| s.to_string()).collect()
+}
+
+/// rt-loop arguments for a run: event wait, no SCHED_FIFO, a report file.
+pub fn rt_args(scenario: &Path, run_id: &str, report: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v = vec![
+        scenario.display().to_string(),
+        "--run-id".into(),
+        run_id.into(),
+        "--wait".into(),
+        "event".into(),
+        "--fifo".into(),
+        "0".into(),
+        "--report".into(),
+        report.display().to_string(),
+    ];
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
+/// plant-sim arguments for a run: event wait, no SCHED_FIFO, an output folder.
+pub fn plant_args(scenario: &Path, run_id: &str, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v = vec![
+        scenario.display().to_string(),
+        "--run-id".into(),
+        run_id.into(),
+        "--wait".into(),
+        "event".into(),
+        "--fifo".into(),
+        "0".into(),
+        "--out".into(),
+        out.display().to_string(),
+        "--peer-timeout-s".into(),
+        "30".into(),
+    ];
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
+/// Reads a JSON file.
+pub fn json(p: &Path) -> Value {
+    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// A report's events of one kind: `(t_ns, seq, span_ns)`.
+pub fn events(report: &Value, kind: &str) -> Vec<(u64, u64, u64)> {
+    report["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .filter(|e| e["kind"] == kind)
+        .map(|e| {
+            (
+                e["t_ns"].as_u64().unwrap(),
+                e["seq"].as_u64().unwrap(),
+                e["span_ns"].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// The `u64` at a JSON pointer (`/a/b`).
+pub fn num(v: &Value, pointer: &str) -> u64 {
+    v.pointer(pointer)
+        .and_then(Value::as_u64)
+        .unwrap_or_else(|| panic!("{pointer} missing in {v:#}"))
+}
+
+/// One trajectory row: column name to value.
+pub struct Rows {
+    header: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+impl Rows {
+    /// Reads trajectory.csv.
+    pub fn read(p: &Path) -> Self {
+        let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let mut lines = text.lines();
+        let header = lines
+            .next()
+            .unwrap()
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let rows = lines
+            .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+            .collect();
+        Self { header, rows }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Value of `col` in row `i`.
+    pub fn get(&self, i: usize, col: &str) -> f64 {
+        let c = self
+            .header
+            .iter()
+            .position(|h| h == col)
+            .unwrap_or_else(|| panic!("no column {col}"));
+        self.rows[i][c]
+    }
+
+    /// The commanded forces of row `i`.
+    pub fn command(&self, i: usize) -> [f64; 4] {
+        ["f1x_n", "f1y_n", "f2x_n", "f2y_n"].map(|c| self.get(i, c))
+    }
+
+    /// Every number finite.
+    pub fn all_finite(&self) -> bool {
+        self.rows.iter().flatten().all(|v| v.is_finite())
+    }
+}
+
+/// The names of the iceoryx2 services on this machine whose name contains `needle`.
+pub fn services_named(needle: &str) -> Vec<String> {
+    set_log_level(LogLevel::Error);
+    let mut found = Vec::new();
+    let _ = ipc::Service::list(Config::global_config(), |s| {
+        let name = s.static_details.name().to_string();
+        if name.contains(needle) {
+            found.push(name);
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
