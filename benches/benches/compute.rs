@@ -24,7 +24,7 @@ use criterion::Criterion;
 use grasp_core::controller::Controller;
 use grasp_core::gains;
 use grasp_core::minmax::solve_lines;
-use grasp_core::policy::GripPolicy;
+use grasp_core::policy::{GripPolicy, PreparedLimits};
 
 const MASK: usize = PROBLEM_COUNT - 1;
 
@@ -91,6 +91,8 @@ fn bench_minmax(c: &mut Criterion, set: &ProblemSet) {
 
 fn bench_policies(c: &mut Criterion, set: &ProblemSet) {
     let lines: Vec<_> = set.problems.iter().map(|p| p.lines).collect();
+    // Prepared once, as the controller step does (one atan and one tan).
+    let limits = PreparedLimits::new(&set.limits);
     let mut g = c.benchmark_group("policy");
     for (name, policy) in [
         ("none", GripPolicy::None),
@@ -102,7 +104,7 @@ fn bench_policies(c: &mut Criterion, set: &ProblemSet) {
         g.bench_function(name, |b| {
             b.iter(|| {
                 i = (i + 1) & MASK;
-                black_box(policy.decide(black_box(&lines[i]), &set.limits))
+                black_box(policy.decide_prepared(black_box(&lines[i]), &limits))
             })
         });
     }

@@ -101,6 +101,7 @@ where
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 24))
         .margin(14)
+        .margin_right(40)
         .x_label_area_size(48)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..xmax, (ylo..yhi).log_scale())

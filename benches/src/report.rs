@@ -38,16 +38,19 @@ pub const COMPUTE: [(&str, &str); 12] = [
     ),
     (
         "policy/none",
-        "grip policy none (k = 0): friction angles and cone test only",
+        "grip policy none (k = 0): the two reported friction angles and the cone test only",
     ),
     (
         "policy/paper_rule",
-        "grip policy: the paper's root selection",
+        "grip policy: the paper's root selection (limits prepared once, as in the step)",
     ),
-    ("policy/min_max", "grip policy: exact min-max"),
+    (
+        "policy/min_max",
+        "grip policy: exact min-max (limits prepared once)",
+    ),
     (
         "policy/least_squeeze",
-        "grip policy: least squeeze (closed-form LP in k)",
+        "grip policy: least squeeze, closed-form LP in k (limits prepared once)",
     ),
     (
         "clarabel/least_squeeze_lp_new_solver",
@@ -519,6 +522,23 @@ pub fn markdown(r: &Value) -> String {
         s,
         "\n## Compute (criterion, time per call, 64 problems in turn)\n"
     );
+    let crt = &c["rt"];
+    if let Some(cpu) = crt["pinned_cpu"].as_u64() {
+        let _ = write!(
+            s,
+            "The bench ran pinned to cpu {cpu}{}. ",
+            crt["fifo_priority"]
+                .as_i64()
+                .map_or(" (SCHED_FIFO refused)".to_string(), |p| format!(
+                    " at SCHED_FIFO {p}"
+                ))
+        );
+    }
+    let _ = writeln!(
+        s,
+        "On a virtual machine repeated runs can differ noticeably (the host's other guests share \
+         the physical cores): compare figures taken in the same run.\n"
+    );
     let _ = writeln!(s, "| benchmark | median | mean | what |\n|---|---|---|---|");
     for b in c["benchmarks"].as_array().into_iter().flatten() {
         let _ = writeln!(
@@ -709,16 +729,25 @@ fn compute_notes(
         med("policy/least_squeeze"),
     ) {
         if missed("controller step") {
+            let none = med("policy/none").unwrap_or(f64::NAN);
             out.push(format!(
-                "Controller step: misses the 100 ns goal at {step:.0} ns (min-max), {ls:.0} ns (least \
-                 squeeze). The step is mostly transcendental functions: sin and cos of phi, four atan2 for \
-                 the friction angles before and after the internal force, atan(mu) (and tan(alpha) for the \
-                 least squeeze) recomputed on every call, and in the min-max up to seven candidate k, each \
-                 judged by two atan2. The grip policy alone takes {pmm:.0} ns (min-max) and {pls:.0} ns \
-                 (least squeeze); the LQR product, the frame rotations and the equilibrating force take the \
-                 rest. Computing atan(mu) and tan(alpha) once per controller and comparing tangents rather \
-                 than angles inside the min-max would shorten it; that is grasp-core's code, outside this \
-                 benchmark."
+                "Controller step: {step:.0} ns with the min-max policy ({}), {ls:.0} ns with the least \
+                 squeeze ({}), against the 100 ns goal. The grip policy alone takes {pmm:.0} ns (min-max) and {pls:.0} ns (least \
+                 squeeze); the rest of the step ({:.0} ns and {:.0} ns) is the LQR product, the frame \
+                 rotations (sin and cos of phi), the equilibrating force, the two friction angles before the \
+                 internal force and the finiteness checks. The friction angles the command reports are \
+                 arctangents: the policy `none`, which computes only the two angles after the internal force \
+                 and the cone test, takes {none:.0} ns. The f32 step ({}) uses grasp-core's own f32 sine \
+                 and cosine and a shortened atan2; the f64 step calls the standard library's.",
+                if step < 100.0 { "met" } else { "missed" },
+                if ls < 100.0 { "met" } else { "missed" },
+                step - pmm,
+                ls - pls,
+                med("step/f32_min_max")
+                    .zip(med("step/f32_least_squeeze"))
+                    .map_or("not measured".into(), |(a, b)| format!(
+                        "{a:.0} ns min-max, {b:.0} ns least squeeze"
+                    )),
             ));
         } else {
             out.push(format!(
@@ -728,8 +757,8 @@ fn compute_notes(
         if missed("controller step f64 median (min") != missed("controller step f64 median (least")
         {
             out.push(
-                "One policy meets the step goal and the other does not: both sit close to it, and on this \
-                 virtual machine repeated runs move by tens of ns."
+                "Both step figures sit close to the goal, and on this virtual machine repeated runs move \
+                 by tens of ns: which side of 100 ns a figure falls on can change from run to run."
                     .to_string(),
             );
         }
@@ -774,11 +803,12 @@ fn ipc_notes(out: &mut Vec<String>, missed: &dyn Fn(&str) -> bool, r: &Value) {
             .and_then(|n| n["p50"].as_f64())
             .map_or(String::new(), |n| {
                 let d = n - b;
-                if d.abs() < 50.0 {
+                if d <= 50.0 {
                     format!(
                         " The event notification grasp-ipc sends after each sample is not what costs: \
-                         the floor with and without it is {:.0} ns apart.",
-                        d.abs()
+                         the floor measured {:.2} µs with it and {:.2} µs without.",
+                        n / 1000.0,
+                        b / 1000.0
                     )
                 } else {
                     format!(
@@ -789,9 +819,16 @@ fn ipc_notes(out: &mut Vec<String>, missed: &dyn Fn(&str) -> bool, r: &Value) {
             });
         let turn = full["peer_turnaround_ns"]["p50"].as_f64();
         let comp = full["peer_compute_ns"]["p50"].as_f64();
-        let missed_any =
-            missed("full loop busy-poll p50 over") || missed("full loop busy-poll p99 over");
-        let verdict = if missed_any { "misses" } else { "meets" };
+
+        let verdict = match (
+            missed("full loop busy-poll p50 over"),
+            missed("full loop busy-poll p99 over"),
+        ) {
+            (false, false) => "meets",
+            (false, true) => "meets at p50 and misses at p99",
+            (true, false) => "misses at p50 and meets at p99",
+            (true, true) => "misses",
+        };
         let detail = match (turn, comp) {
             (Some(t), Some(c)) => format!(
                 " The floor's echo answers without doing anything; rt-loop spends {t:.0} ns (p50) between \

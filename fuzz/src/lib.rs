@@ -3,19 +3,19 @@
 //! scaled small number, so that both physical and pathological values come up often), runs the
 //! code under test, and panics when a property fails:
 //!
-//! * [`minmax`]: the exact min-max and the grip policies never panic; on physical input (finite,
+//! * [`minmax`] - the exact min-max and the grip policies never panic; on physical input (finite,
 //!   0 or 1e-6 to 1e6 in magnitude) every number they return is finite, an optimum is feasible
 //!   and its angle is the larger of the two.
-//! * [`controller_step`]: `Controller::step` (f64 and f32, the paper's spec or a fuzzed one)
+//! * [`controller_step`] - `Controller::step` (f64 and f32, the paper's spec or a fuzzed one)
 //!   never panics and never returns a non-finite command: it is `Ok` with every number finite
 //!   (and the command sample validates), or refuses a non-finite state naming a non-finite
 //!   component, or refuses a finite state whose command overflowed.
-//! * [`scenario_parse`]: the scenario parser and the fault-spec parser never panic; a parsed
+//! * [`scenario_parse`] - the scenario parser and the fault-spec parser never panic; a parsed
 //!   fault spec prints back to itself.
-//! * [`decode`]: sensor and command samples from any bytes: `validate` never panics and accepts
+//! * [`decode`] - sensor and command samples from any bytes: `validate` never panics and accepts
 //!   only finite numbers; an accepted sensor sample through rt-loop's supervisor gives a command
 //!   that validates.
-//! * [`supervisor`]: rt-loop's supervisor driven by any sequence of samples, undecodable
+//! * [`supervisor`] - rt-loop's supervisor driven by any sequence of samples, undecodable
 //!   samples, clock ticks, plant losses and returns: every command it asks to send validates
 //!   (finite numbers), safe holds carry the safe-hold flag, and its counters stay consistent.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
@@ -210,7 +210,7 @@ fn paper_f64() -> &'static Controller<f64> {
 fn fuzzed_spec(b: &mut Bytes<'_>) -> ControllerSpec {
     let mut s = PAPER;
     let pick = |b: &mut Bytes<'_>, v: &mut f64| {
-        if b.u8() % 4 == 0 {
+        if b.u8().is_multiple_of(4) {
             *v = b.f64();
         }
     };
@@ -423,7 +423,7 @@ pub fn supervisor(data: &[u8]) {
                 seq = seq.saturating_add_signed(ds);
                 let dt = i64::from(i16::from_le_bytes(b.array())) * 10_000;
                 t = t.saturating_add_signed(dt);
-                let near = b.u8() % 2 == 0;
+                let near = b.u8().is_multiple_of(2);
                 let state: [f64; 6] = core::array::from_fn(|i| {
                     let v = b.f64();
                     if near {
@@ -452,7 +452,7 @@ pub fn supervisor(data: &[u8]) {
                 let _ = sup.liveness_due(now);
                 assert!(sup.wait_ns(now, 50_000_000) <= 50_000_000);
             }
-            6 => sup.plant_lost(now, b.u8() % 2 == 0),
+            6 => sup.plant_lost(now, b.u8().is_multiple_of(2)),
             _ => sup.plant_back(now),
         }
         let c = &sup.counters;
@@ -480,7 +480,8 @@ mod tests {
     #[test]
     fn the_saved_regressions_pass_their_checks() {
         let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/regressions");
-        let checks: [(&str, fn(&[u8])); 5] = [
+        type Check = fn(&[u8]);
+        let checks: [(&str, Check); 5] = [
             ("minmax", minmax),
             ("controller_step", controller_step),
             ("scenario_parse", scenario_parse),

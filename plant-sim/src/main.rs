@@ -41,7 +41,9 @@ struct Args {
     /// control rate; late commands are counted and the previous one held).
     #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
     mode: ModeArg,
-    /// How to wait for commands: busy-poll (lowest latency, burns a core) or event (blocking).
+    /// How to wait for commands: busy-poll (lowest latency, burns a core) or event (blocking
+    /// in lockstep; in realtime it spins 200 us after each send, then polls every 50 us, because
+    /// the event wait's timeout is only as fine as the kernel tick).
     #[arg(long, value_enum, default_value_t = WaitArg::BusyPoll)]
     wait: WaitArg,
     /// Directory for trajectory.csv and plant-summary.json.

@@ -609,7 +609,8 @@ impl Peer {
                 }
                 Ok(None) => {
                     if self.mode == Mode::Lockstep && !link.peer_alive() {
-                        self.lose(seq, true)?;
+                        let dead = link.peer_connected();
+                        self.lose(seq, dead)?;
                     }
                 }
                 Err(LinkError::PeerGone) => self.lose(seq, false)?,
@@ -833,7 +834,8 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
                     && since.is_multiple_of(liveness_periods)
                     && !link.peer_alive()
                 {
-                    peer.lose(seq, true)?;
+                    let dead = link.peer_connected();
+                    peer.lose(seq, dead)?;
                 }
                 if late_run >= timeout_periods
                     && s.plant.on_command_timeout == TimeoutAction::Release

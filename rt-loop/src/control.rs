@@ -295,7 +295,9 @@ pub fn serve(
             send(&mut link, hold, &mut rep.send_errors)?;
         }
         if sup.liveness_due(now) && !link.peer_alive() {
-            match lose_plant(&link, &mut sup, cfg, stop, true) {
+            // Ports still there: a dead node; ports gone: it left (or was cleaned up already).
+            let dead = link.peer_connected();
+            match lose_plant(&link, &mut sup, cfg, stop, dead) {
                 Some(end) => {
                     rep.end = end;
                     break;
@@ -310,7 +312,8 @@ pub fn serve(
                 // Not yet armed (no sample since the plant connected): ask now and then
                 // whether the plant is still there.
                 if !sup.is_armed() && !link.peer_alive() {
-                    if let Some(end) = lose_plant(&link, &mut sup, cfg, stop, true) {
+                    let dead = link.peer_connected();
+                    if let Some(end) = lose_plant(&link, &mut sup, cfg, stop, dead) {
                         rep.end = end;
                         break;
                     }

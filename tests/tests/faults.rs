@@ -35,6 +35,14 @@ fn ms(ns: u64) -> f64 {
     ns as f64 / MS
 }
 
+/// The loss events of `who` ("plant" or "controller"): found dead by its node liveness, or
+/// gone from the services because another process's open() cleaned the dead node up first.
+fn lost(report: &serde_json::Value, who: &str) -> Vec<(u64, u64, u64)> {
+    let mut v = events(report, &format!("{who}_dead"));
+    v.extend(events(report, &format!("{who}_left")));
+    v
+}
+
 // ------------------------------------------------------------------ injected faults, lock-step
 
 fn lockstep_with_faults(dir: &Scratch, label: &str) -> (serde_json::Value, serde_json::Value) {
@@ -540,7 +548,7 @@ fn controller_killed_mid_run_plant_holds_and_a_restarted_controller_resumes() {
     let p = json(&out.join("plant-summary.json"));
     assert_eq!(num(&p, "/controller/losses"), 1, "{p:#}");
     assert_eq!(num(&p, "/controller/returns"), 1);
-    let dead = events(&p, "controller_dead");
+    let dead = lost(&p, "controller");
     let back = events(&p, "controller_back");
     assert_eq!((dead.len(), back.len()), (1, 1), "{p:#}");
     let rec = events(&p, "recovered");
@@ -623,7 +631,7 @@ fn plant_killed_mid_run_controller_holds_and_a_restarted_plant_resumes() {
     assert_eq!(num(&r, "/plant/returns"), 1);
     let stale = events(&r, "stale_timeout");
     let st = stale.iter().find(|e| e.0 > t_kill).expect("stale");
-    let dead = events(&r, "plant_dead");
+    let dead = lost(&r, "plant");
     let back = events(&r, "plant_back");
     assert_eq!((dead.len(), back.len()), (1, 1), "{r:#}");
     let rec = events(&r, "recovered");
@@ -687,7 +695,7 @@ fn lockstep_plant_waits_for_a_restarted_controller() {
     rt2.wait_ok(LIMIT);
     let p = json(&out.join("plant-summary.json"));
     assert_eq!(num(&p, "/cycles"), 600_000);
-    let dead = events(&p, "controller_dead");
+    let dead = lost(&p, "controller");
     let back = events(&p, "controller_back");
     assert_eq!((dead.len(), back.len()), (1, 1), "{p:#}");
     let rec = events(&p, "recovered");
@@ -732,7 +740,7 @@ fn exit_on_plant_loss_ends_the_controller_at_once() {
     let t_exit = now_ns();
     let r = json(&report);
     assert_eq!(r["end"], "PlantGone", "{r:#}");
-    assert_eq!(events(&r, "plant_dead").len(), 1);
+    assert_eq!(lost(&r, "plant").len(), 1);
     assert!(ms(t_exit - t_kill) < 5000.0);
     assert!(services_named(&id).is_empty(), "{:?}", services_named(&id));
 }
