@@ -841,7 +841,7 @@ fn ipc_notes(out: &mut Vec<String>, missed: &dyn Fn(&str) -> bool, r: &Value) {
             _ => String::new(),
         };
         out.push(format!(
-            "Full loop against the floor: {verdict} the 1.3x goal, {:.2}x at p50 ({:.2} µs against {:.2} µs) \
+            "Full loop against the floor (goal: within 1.3x): {verdict}, {:.2}x at p50 ({:.2} µs against {:.2} µs) \
              and {}x at p99.{detail}{notify}",
             f / b,
             f / 1000.0,

@@ -44,6 +44,14 @@ struct Args {
     /// A file of `step l1 l5 l15` lines: the load average before each step.
     #[arg(long)]
     load_log: Option<PathBuf>,
+    /// Load averages at the end of the run (default: as now; give them to re-render a report
+    /// from the files of an earlier run).
+    #[arg(long, num_args = 3)]
+    load_end: Vec<f64>,
+    /// Hypervisor steal during the run, ms, when already known (re-rendering an earlier run);
+    /// overrides --steal-start-ms.
+    #[arg(long)]
+    steal_ms: Option<u64>,
     /// Wall time of the whole run, s.
     #[arg(long)]
     wall_time_s: Option<f64>,
@@ -95,10 +103,16 @@ fn run(a: &Args) -> Result<(), BenchError> {
     if machine.is_null() {
         machine = machine::machine_json(None);
     }
-    let steal = a
-        .steal_start_ms
-        .zip(machine::steal_ms())
-        .map(|(s, e)| e.saturating_sub(s));
+    let steal = a.steal_ms.or_else(|| {
+        a.steal_start_ms
+            .zip(machine::steal_ms())
+            .map(|(s, e)| e.saturating_sub(s))
+    });
+    let load_end = if a.load_end.len() == 3 {
+        Some(json!(a.load_end))
+    } else {
+        machine::load_average().map(|l| json!(l))
+    };
     let mut r = json!({
         "schema": "grasp-benches/1",
         "date": report::utc_date(),
@@ -106,7 +120,7 @@ fn run(a: &Args) -> Result<(), BenchError> {
         "wall_time_min": a.wall_time_s.map(|s| (s / 6.0).round() / 10.0),
         "machine": machine,
         "load_average_start": if a.load_start.len() == 3 { json!(a.load_start) } else { Value::Null },
-        "load_average_end": machine::load_average(),
+        "load_average_end": load_end,
         "hypervisor_steal_ms": steal,
         "load_by_step": a.load_log.as_ref().map(load_log).unwrap_or_default(),
         "compute": compute,
