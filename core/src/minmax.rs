@@ -328,7 +328,9 @@ pub fn search<T: Real>(lines: &[Line<T>; 2]) -> Search<T> {
     // Open ends as infinities: `lo < k < hi` also refuses infinite and NaN candidates.
     let (lo, hi) = (f.lo.unwrap_or(-T::INFINITY), f.hi.unwrap_or(T::INFINITY));
     let consider = |k: T, best: Option<(T, T)>| {
-        if lo < k && k < hi {
+        // Both normal components checked at k itself too: at a crossing where a whole
+        // fingertip force vanishes, the computed end of F may round to just beyond k.
+        if lo < k && k < hi && is_positive(lines[0].normal(k)) && is_positive(lines[1].normal(k)) {
             let v = max(lines[0].key(k), lines[1].key(k));
             if best.is_none_or(|(_, bv)| v < bv) {
                 return Some((k, v));
@@ -551,6 +553,23 @@ mod tests {
             solve([[1.0, f64::NAN], [0.0, 1.0]], n, f),
             Err(GeometryError::NonFinite)
         );
+    }
+
+    #[test]
+    fn a_crossing_where_a_fingertip_force_vanishes_is_not_taken() {
+        // Found by fuzzing: finger 2's force vanishes at k = 19.158 (a crossing), and the
+        // computed end of F rounded to just above it.
+        let r = [[1.0, 0.0], [-10.719, 0.0]];
+        let n = [[1.0, 0.0], [19.158, -10.678]];
+        let f = [[2.048, 0.0], [19.158, 0.0]];
+        match solve(r, n, f).unwrap() {
+            MinMax::Optimal { k, thetas_rad, .. } => {
+                let l = lines_from_geometry(r, n, f).unwrap();
+                assert!(l[0].normal(k) > 0.0 && l[1].normal(k) > 0.0, "k = {k}");
+                assert!(thetas_rad[1] > 0.1, "{thetas_rad:?}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
