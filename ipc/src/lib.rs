@@ -4,6 +4,7 @@
 //! * [`messages`]: the fixed-size `#[repr(C)]` wire format and its validation.
 //! * [`link`]: the transport, [`PlantLink`] and [`ControllerLink`].
 
+pub mod event_log;
 pub mod link;
 pub mod messages;
 pub mod rt;

@@ -58,59 +58,8 @@ pub struct Event {
     pub span_ns: u64,
 }
 
-/// The fixed-size event log.
-#[derive(Clone, Debug)]
-pub struct EventLog {
-    first: [Option<Event>; HALF],
-    last: [Option<Event>; HALF],
-    total: u64,
-}
-
-impl Default for EventLog {
-    fn default() -> Self {
-        Self {
-            first: [None; HALF],
-            last: [None; HALF],
-            total: 0,
-        }
-    }
-}
-
-impl EventLog {
-    /// Records an event (constant time, no allocation).
-    pub fn push(&mut self, e: Event) {
-        let n = self.total as usize;
-        if n < HALF {
-            if let Some(slot) = self.first.get_mut(n) {
-                *slot = Some(e);
-            }
-        } else if let Some(slot) = self.last.get_mut((n - HALF) % HALF) {
-            *slot = Some(e);
-        }
-        self.total += 1;
-    }
-
-    /// Events recorded in all.
-    pub fn total(&self) -> u64 {
-        self.total
-    }
-
-    /// The kept events in order (allocates: call after the loop).
-    pub fn to_vec(&self) -> Vec<Event> {
-        let mut v: Vec<Event> = self.first.iter().flatten().copied().collect();
-        let n = self.total as usize;
-        if n > HALF {
-            let m = n - HALF;
-            let start = if m > HALF { m % HALF } else { 0 };
-            for i in 0..m.min(HALF) {
-                if let Some(Some(e)) = self.last.get((start + i) % HALF) {
-                    v.push(*e);
-                }
-            }
-        }
-        v
-    }
-}
+/// The fixed-size event log: the first and last `EVENT_CAPACITY / 2` events.
+pub type EventLog = grasp_ipc::event_log::EventLog<Event, HALF>;
 
 /// Peak resident set size of this process (`VmHWM` in /proc/self/status), kB.
 pub fn peak_rss_kb() -> Option<u64> {
