@@ -10,6 +10,10 @@
 //!   hold) and the late command is counted. (With the event wait mode the plant polls the link
 //!   rather than block past its deadline, see `POLL_SLEEP`.) After `command_timeout_periods` late periods in a row the
 //!   actuators hold or release, as the scenario says (`plant.on_command_timeout`).
+//!   The clock starts with the controller's answer to sample 0 (a start handshake, waited for
+//!   at most the peer timeout): before it the hand has no command to hold, and a controller
+//!   that takes a few periods to come up (e.g. one that is still finding out that its previous
+//!   plant died) would otherwise leave the object with no grip for those periods.
 //!
 //! # Bad commands
 //!
@@ -154,7 +158,8 @@ pub enum RunError {
     Params(String),
     /// The link failed (including a refused sample, such as a protocol version mismatch).
     Link(LinkError),
-    /// The controller did not answer within the peer timeout (lockstep).
+    /// The controller did not answer within the peer timeout (lock-step, or the first sample
+    /// in real time).
     ControllerSilent {
         /// The sample left unanswered.
         seq: u64,
@@ -703,7 +708,7 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
     let mut stuck_forces = [0.0; 4];
     let mut last_applied = [0.0; 4];
     let period_d = Duration::from_secs_f64(period);
-    let t0 = Instant::now() + Duration::from_millis(5);
+    let mut t0 = Instant::now() + Duration::from_millis(5);
     for seq in 0..cycles {
         if rt::terminated(stop) {
             return Err(RunError::Interrupted { cycles: seq });
@@ -792,6 +797,27 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
                         RunError::ControllerGone { seq }
                     });
                 }
+                r
+            }
+            Mode::RealTime if seq == 0 && expect => {
+                // The start handshake: wait for the first answer, then start the clock.
+                let r = peer.wait(
+                    &mut link,
+                    seq,
+                    &sample,
+                    sent + cfg.peer_timeout,
+                    &mut latency,
+                    sent,
+                    stop,
+                )?;
+                if !matches!(r, Reply::Answer(_)) {
+                    return Err(if link.peer_alive() {
+                        RunError::ControllerSilent { seq }
+                    } else {
+                        RunError::ControllerGone { seq }
+                    });
+                }
+                t0 = Instant::now();
                 r
             }
             Mode::RealTime => peer.wait(
