@@ -11,7 +11,7 @@ pub mod rt;
 
 pub use link::{
     cleanup_dead_nodes, unique_run_id, ControllerLink, LinkError, PlantLink, TransportError,
-    WaitMode, BUFFER_SIZE, HISTORY_SIZE,
+    WaitMode, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
 };
 pub use messages::{
     CommandSample, DecodeError, Header, SensorSample, CONTACT1_SLIPPING, CONTACT1_TOUCHING,

@@ -21,9 +21,10 @@
 //! # Buffers and history
 //!
 //! The publish-subscribe services keep a history of [`HISTORY_SIZE`] samples and every
-//! subscriber has a buffer of [`BUFFER_SIZE`] samples with safe overflow (the oldest sample is
-//! overwritten, a publisher never blocks). The loop exchanges one sample per period, so the
-//! buffer only fills when the reader is several periods late. The history covers samples
+//! subscriber has a buffer with safe overflow (the oldest sample is overwritten, a publisher
+//! never blocks): [`SENSOR_BUFFER_SIZE`] sensor samples, [`COMMAND_BUFFER_SIZE`] commands. The
+//! loop exchanges one sample per period, so a buffer only fills when its reader is several
+//! periods late. The history covers samples
 //! sent before the reader connected: they are delivered when the writer next updates its
 //! connections (in `send`, `wait_for_peer` and while waiting in `try_recv`/`recv_timeout`
 //! until the peer is seen).
@@ -92,8 +93,18 @@ type Svc = ipc::Service;
 /// History kept by each publish-subscribe service for a subscriber that connects late.
 pub const HISTORY_SIZE: usize = 4;
 
-/// Receive buffer of each subscriber (samples), with safe overflow.
-pub const BUFFER_SIZE: usize = 4;
+/// Receive buffer of the controller's sensor subscriber (samples), with safe overflow. A
+/// sensor sample older than a few periods carries no news: when the controller stalls, the
+/// oldest are overwritten and show up as sequence gaps.
+pub const SENSOR_BUFFER_SIZE: usize = 4;
+
+/// Receive buffer of the plant's command subscriber (samples), with safe overflow. Larger than
+/// the sensor's: while its sensor is stale the controller sends a safe-hold heartbeat every
+/// period, so a plant that stalls for a few periods right after a sample finds the answer
+/// followed by several heartbeats. With a buffer of 4, a stall of 5 periods overwrote the answer
+/// itself (seen under load in lock-step, where the plant then took the heartbeat for it). 64
+/// covers stalls up to 64 periods (64 ms at 1 kHz) for 8 KiB of shared memory.
+pub const COMMAND_BUFFER_SIZE: usize = 64;
 
 /// Longest accepted run id.
 pub const MAX_RUN_ID_LEN: usize = 64;
@@ -330,7 +341,7 @@ fn open_pubsub<T: Message>(
         .max_subscribers(MAX_READERS)
         .max_nodes(MAX_NODES)
         .history_size(HISTORY_SIZE)
-        .subscriber_max_buffer_size(BUFFER_SIZE)
+        .subscriber_max_buffer_size(T::BUFFER_SIZE)
         .subscriber_max_borrowed_samples(1)
         .enable_safe_overflow(true)
         .open_or_create()
@@ -418,7 +429,7 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
         };
         let subscriber = rx_service
             .subscriber_builder()
-            .buffer_size(BUFFER_SIZE)
+            .buffer_size(Rx::BUFFER_SIZE)
             .create()
             .map_err(setup("create subscriber"))?;
         let notifier = tx_event

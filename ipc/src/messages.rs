@@ -287,9 +287,12 @@ pub(crate) trait Message: Copy + fmt::Debug + ZeroCopySend + 'static {
     fn validate(&self) -> Result<(), DecodeError>;
     /// The header, for stamping the outgoing version.
     fn header_mut(&mut self) -> &mut Header;
+    /// The receive buffer of a subscriber to this message (samples).
+    const BUFFER_SIZE: usize;
 }
 
 impl Message for SensorSample {
+    const BUFFER_SIZE: usize = crate::link::SENSOR_BUFFER_SIZE;
     fn validate(&self) -> Result<(), DecodeError> {
         SensorSample::validate(self)
     }
@@ -299,6 +302,7 @@ impl Message for SensorSample {
 }
 
 impl Message for CommandSample {
+    const BUFFER_SIZE: usize = crate::link::COMMAND_BUFFER_SIZE;
     fn validate(&self) -> Result<(), DecodeError> {
         CommandSample::validate(self)
     }

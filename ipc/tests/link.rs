@@ -320,3 +320,70 @@ fn outgoing_version_defaults_to_protocol_version() {
     let link = ControllerLink::open(&unique_run_id(), WaitMode::BusyPoll).unwrap();
     assert_eq!(link.outgoing_version(), PROTOCOL_VERSION);
 }
+
+/// A plant that stalls for 64 periods right after a sample finds the answer first, though the
+/// controller has sent a heartbeat every period since (the command buffer); a controller that
+/// stalls finds only the newest sensor samples (the sensor buffer), oldest first.
+#[test]
+fn a_stalled_reader_keeps_the_answer_and_the_newest_sensor_samples() {
+    use grasp_ipc::SENSOR_BUFFER_SIZE;
+    use std::sync::mpsc::channel;
+    const STALL_PERIODS: usize = 64;
+    let run = unique_run_id();
+    let mut plant = PlantLink::open(&run, WaitMode::BusyPoll).unwrap();
+    let controller_run = run.clone();
+    let (ready_tx, ready_rx) = channel();
+    let (go_tx, go_rx) = channel::<()>();
+    let (seqs_tx, seqs_rx) = channel();
+    let controller = thread::spawn(move || {
+        let mut link = ControllerLink::open(&controller_run, WaitMode::BusyPoll).unwrap();
+        link.wait_for_peer(PEER_WAIT).unwrap();
+        let s = link.recv_timeout(RECV_WAIT).unwrap().expect("sample 0");
+        link.send(answer(&s)).unwrap();
+        for _ in 1..STALL_PERIODS {
+            let mut hb = CommandSample::new(s.seq);
+            hb.flags = 1;
+            link.send(hb).unwrap();
+        }
+        ready_tx.send(()).unwrap();
+        // Stalled while the plant sends more than the sensor buffer holds.
+        go_rx.recv().unwrap();
+        let mut seqs = Vec::new();
+        while let Some(s) = link.try_recv().unwrap() {
+            seqs.push(s.seq);
+        }
+        seqs_tx.send(seqs).unwrap();
+        while link.peer_connected() {
+            thread::sleep(Duration::from_millis(1));
+        }
+    });
+    plant.wait_for_peer(PEER_WAIT).unwrap();
+    plant
+        .send(SensorSample::new(0, 1, state_for(0), 0))
+        .unwrap();
+    ready_rx.recv().unwrap();
+    let first = plant.try_recv().unwrap().expect("the answer");
+    assert_eq!(
+        (first.seq, first.flags),
+        (0, 0),
+        "the answer was overwritten"
+    );
+    let mut heartbeats = 0;
+    while let Some(c) = plant.try_recv().unwrap() {
+        assert_eq!((c.seq, c.flags), (0, 1));
+        heartbeats += 1;
+    }
+    assert_eq!(heartbeats, STALL_PERIODS - 1);
+    let n = SENSOR_BUFFER_SIZE as u64 + 3;
+    for seq in 1..=n {
+        plant
+            .send(SensorSample::new(seq, seq + 1, state_for(seq), 0))
+            .unwrap();
+    }
+    go_tx.send(()).unwrap();
+    let seqs = seqs_rx.recv_timeout(RECV_WAIT).unwrap();
+    drop(plant);
+    controller.join().unwrap();
+    let want: Vec<u64> = (n + 1 - SENSOR_BUFFER_SIZE as u64..=n).collect();
+    assert_eq!(seqs, want);
+}

@@ -9,6 +9,7 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
@@ -40,6 +41,20 @@ pub fn bin(name: &str) -> PathBuf {
         p.display()
     );
     p
+}
+
+static CORES: RwLock<()> = RwLock::new(());
+
+/// Held by a test whose processes keep real-time deadlines: it runs alone. The machine has two
+/// cores; real-time pairs of several tests at once would measure their contention (hundreds of
+/// late periods), not the behaviour under test.
+pub fn real_time_alone() -> RwLockWriteGuard<'static, ()> {
+    CORES.write().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Held by a lock-step test: it may run beside other lock-step tests, not beside a real-time one.
+pub fn lockstep_shared() -> RwLockReadGuard<'static, ()> {
+    CORES.read().unwrap_or_else(|e| e.into_inner())
 }
 
 /// CLOCK_MONOTONIC, ns: the clock of the reports' event times.
