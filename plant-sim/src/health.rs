@@ -4,7 +4,7 @@
 use grasp_design::scenario::FaultKind;
 
 /// Events kept: the first half and the last half of this many; the rest are counted.
-pub const EVENT_CAPACITY: usize = 256;
+pub const EVENT_CAPACITY: usize = 2048;
 
 const HALF: usize = EVENT_CAPACITY / 2;
 
@@ -75,7 +75,8 @@ mod tests {
     #[test]
     fn log_keeps_the_first_and_last_events() {
         let mut log = EventLog::default();
-        for i in 0..600u64 {
+        let n = 3 * EVENT_CAPACITY as u64 + 17;
+        for i in 0..n {
             log.push(Event {
                 kind: EventKind::CommandTimeout,
                 t_ns: i,
@@ -87,8 +88,8 @@ mod tests {
         assert_eq!(v.len(), EVENT_CAPACITY);
         assert_eq!(v[0].t_ns, 0);
         assert_eq!(v[HALF - 1].t_ns, HALF as u64 - 1);
-        assert_eq!(v[HALF].t_ns, 600 - HALF as u64);
-        assert_eq!(v[EVENT_CAPACITY - 1].t_ns, 599);
+        assert_eq!(v[HALF].t_ns, n - HALF as u64);
+        assert_eq!(v[EVENT_CAPACITY - 1].t_ns, n - 1);
         assert!(peak_rss_kb().is_some_and(|k| k > 0));
     }
 }

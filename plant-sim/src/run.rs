@@ -778,49 +778,12 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         }
         // Wait for the answer to this sample.
         let expect = sent_now && pf.nan.is_none();
+        // In real time, sample 0 is a start handshake: its answer is waited for (at most the
+        // peer timeout), then the clock starts.
+        let handshake = cfg.mode == Mode::RealTime && seq == 0 && expect;
         let reply = match cfg.mode {
             Mode::Lockstep if !expect => Reply::Nothing,
-            Mode::Lockstep => {
-                let r = peer.wait(
-                    &mut link,
-                    seq,
-                    &sample,
-                    sent + cfg.peer_timeout,
-                    &mut latency,
-                    sent,
-                    stop,
-                )?;
-                if matches!(r, Reply::Nothing) {
-                    return Err(if link.peer_alive() {
-                        RunError::ControllerSilent { seq }
-                    } else {
-                        RunError::ControllerGone { seq }
-                    });
-                }
-                r
-            }
-            Mode::RealTime if seq == 0 && expect => {
-                // The start handshake: wait for the first answer, then start the clock.
-                let r = peer.wait(
-                    &mut link,
-                    seq,
-                    &sample,
-                    sent + cfg.peer_timeout,
-                    &mut latency,
-                    sent,
-                    stop,
-                )?;
-                if !matches!(r, Reply::Answer(_)) {
-                    return Err(if link.peer_alive() {
-                        RunError::ControllerSilent { seq }
-                    } else {
-                        RunError::ControllerGone { seq }
-                    });
-                }
-                t0 = Instant::now();
-                r
-            }
-            Mode::RealTime => peer.wait(
+            Mode::RealTime if !handshake => peer.wait(
                 &mut link,
                 seq,
                 &sample,
@@ -829,6 +792,33 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
                 sent,
                 stop,
             )?,
+            _ => {
+                let r = peer.wait(
+                    &mut link,
+                    seq,
+                    &sample,
+                    sent + cfg.peer_timeout,
+                    &mut latency,
+                    sent,
+                    stop,
+                )?;
+                let answered = match r {
+                    Reply::Answer(_) => true,
+                    Reply::Refused => !handshake,
+                    Reply::Nothing => false,
+                };
+                if !answered {
+                    return Err(if link.peer_alive() {
+                        RunError::ControllerSilent { seq }
+                    } else {
+                        RunError::ControllerGone { seq }
+                    });
+                }
+                if handshake {
+                    t0 = Instant::now();
+                }
+                r
+            }
         };
         let mut is_late = false;
         match reply {

@@ -3,7 +3,7 @@
 
 /// How many events the log keeps: the first [`EVENT_CAPACITY`]` / 2` and the last
 /// [`EVENT_CAPACITY`]` / 2`; the events in between are counted, not kept.
-pub const EVENT_CAPACITY: usize = 256;
+pub const EVENT_CAPACITY: usize = 2048;
 
 const HALF: usize = EVENT_CAPACITY / 2;
 
@@ -95,7 +95,7 @@ mod tests {
         let v: Vec<u64> = log.to_vec().iter().map(|e| e.t_ns).collect();
         assert_eq!(v, (0..10).collect::<Vec<_>>());
         let mut log = EventLog::default();
-        let n = 1000u64;
+        let n = 3 * EVENT_CAPACITY as u64 + 17;
         for i in 0..n {
             log.push(ev(i));
         }

@@ -12,35 +12,13 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::*;
 use serde_json::Value;
 
-/// The repository root.
-pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+pub use grasp_tests::{bin, root, services_named};
 
 /// The paper scenario.
 pub fn paper() -> PathBuf {
     root().join("scenarios/paper.toml")
-}
-
-/// The path of a release binary; panics with the command to build it when it is missing.
-pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("current exe");
-    let target = exe
-        .parent()
-        .and_then(Path::parent)
-        .and_then(Path::parent)
-        .expect("target folder")
-        .to_path_buf();
-    let p = target.join("release").join(name);
-    assert!(
-        p.exists(),
-        "{} is missing: run `cargo build --release --workspace` first",
-        p.display()
-    );
-    p
 }
 
 static CORES: RwLock<()> = RwLock::new(());
@@ -315,18 +293,4 @@ impl Rows {
     pub fn all_finite(&self) -> bool {
         self.rows.iter().flatten().all(|v| v.is_finite())
     }
-}
-
-/// The names of the iceoryx2 services on this machine whose name contains `needle`.
-pub fn services_named(needle: &str) -> Vec<String> {
-    set_log_level(LogLevel::Error);
-    let mut found = Vec::new();
-    let _ = ipc::Service::list(Config::global_config(), |s| {
-        let name = s.static_details.name().to_string();
-        if name.contains(needle) {
-            found.push(name);
-        }
-        CallbackProgression::Continue
-    });
-    found
 }
