@@ -198,6 +198,81 @@ fn check(r: [V; 2], n: [V; 2], f: [V; 2]) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// An f32 optimum agrees with the f64 one: the angle to 1e-3 rad, or, where the angle is steep
+/// in k, the squeeze. On a grasp whose pushing interval is narrow the max angle changes by
+/// hundreds of rad per N, so the f32 rounding of the inputs and of the crossing moves the angle
+/// far more than the squeeze; there the squeeze must agree to a relative 1e-4, and the f32
+/// angle must be the true (f64) angle at the f32 squeeze. (Where the angle is flat in k, far out
+/// towards the limit, it is the other way round: the angle agrees, the squeeze may not.)
+fn agree_optimal(
+    r: [V; 2],
+    n: [V; 2],
+    f: [V; 2],
+    (k64, theta64): (f64, f64),
+    (k32, theta32): (f32, f32),
+) -> Result<(), TestCaseError> {
+    let (k32, theta32) = (f64::from(k32), f64::from(theta32));
+    if (theta32 - theta64).abs() < 1e-3 {
+        return Ok(());
+    }
+    prop_assert!(
+        (k32 - k64).abs() <= 1e-4 * k64.abs().max(1.0),
+        "angle: f32 {theta32} vs f64 {theta64}, and k: f32 {k32} vs f64 {k64}"
+    );
+    let at = pushes(r, n, f, k32);
+    prop_assert!(
+        at.is_some_and(|t| (t - theta32).abs() < 1e-3),
+        "the f32 angle {theta32} is not the angle at its k ({at:?})"
+    );
+    Ok(())
+}
+
+/// Found by the property test below: both fingers push only for k in a narrow window near
+/// -5.17 N, where the max angle changes by about 500 rad per N. The f32 squeeze is within
+/// 2.1e-6 (relative) of the f64 one, its angle 5.7e-3 rad above.
+#[test]
+fn f32_on_a_steep_narrow_grasp_is_as_good_as_its_squeeze() {
+    let r = [
+        [-0.05849290637545715, -0.09739466039783189],
+        [-0.1292759782102522, -0.06369283568520553],
+    ];
+    let n = [
+        [-0.9926827659699093, 0.1207515057725173],
+        [-0.9094727453574954, -0.4157635451213829],
+    ];
+    let f = [
+        [4.434478149473286, -2.481351546081214],
+        [-4.665377451373552, 2.2193607537173676],
+    ];
+    let c = |v: [V; 2]| v.map(|x| x.map(|y| y as f32));
+    let (
+        MinMax::Optimal {
+            k: k64,
+            theta_rad: t64,
+            ..
+        },
+        MinMax::Optimal {
+            k: k32,
+            theta_rad: t32,
+            ..
+        },
+    ) = (solve(r, n, f).unwrap(), solve(c(r), c(n), c(f)).unwrap())
+    else {
+        panic!("both optimal expected");
+    };
+    // The f64 optimum is the brute-force one, on a grid 100 times finer than `grid()`.
+    let fine = (-60_000..=-40_000)
+        .filter_map(|i| pushes(r, n, f, f64::from(i) * 1e-4))
+        .min_by(f64::total_cmp)
+        .unwrap();
+    assert!(fine >= t64 - 1e-12 && fine - t64 < 1e-3, "{fine} vs {t64}");
+    assert!(
+        (f64::from(t32) - t64).abs() > 1e-3,
+        "no longer steep: test the case again"
+    );
+    agree_optimal(r, n, f, (k64, t64), (k32, t32)).unwrap();
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(3000))]
     #[test]
@@ -215,8 +290,8 @@ proptest! {
         let c = |v: [V; 2]| v.map(|x| x.map(|y| y as f32));
         let b = solve(c(r), c(n), c(f)).unwrap();
         match (a, b) {
-            (MinMax::Optimal { theta_rad: x, .. }, MinMax::Optimal { theta_rad: y, .. }) => {
-                prop_assert!((x - f64::from(y)).abs() < 1e-3);
+            (MinMax::Optimal { k: k64, theta_rad: x, .. }, MinMax::Optimal { k: k32, theta_rad: y, .. }) => {
+                agree_optimal(r, n, f, (k64, x), (k32, y))?;
             }
             (MinMax::Infeasible, MinMax::Infeasible) => {}
             (MinMax::Unbounded { theta_limit_rad: x, .. }, MinMax::Unbounded { theta_limit_rad: y, .. }) => {
