@@ -32,7 +32,8 @@ pub trait Real: RealField + Copy {
     /// `atan2(self, x)`, the angle of the point `(x, self)`, in [-pi, pi]. For `f32` with
     /// `x > 0` it is `atan(|self| / x)` with the sign of `self`, which is exactly what libm's
     /// `atan2f` computes there, without its special-case tests (a third of its instructions);
-    /// otherwise, and for `f64`, `RealField::atan2`.
+    /// for `f64` with `x > 0` the same with libm's `atan` (the bits of libm's `atan2`);
+    /// otherwise `RealField::atan2`.
     fn atan2_native(self, x: Self) -> Self;
 }
 
@@ -119,7 +120,18 @@ impl Real for f64 {
     }
     #[inline]
     fn atan2_native(self, x: Self) -> Self {
-        RealField::atan2(self, x)
+        // For x > 0 this is what libm's `atan2` computes, without its special-case tests (the
+        // same bits); a sixth of the step's time on the host. Elsewhere, `RealField::atan2`.
+        if x > 0.0 {
+            let z = libm::atan(self.abs() / x);
+            if self.is_sign_negative() {
+                -z
+            } else {
+                z
+            }
+        } else {
+            RealField::atan2(self, x)
+        }
     }
 }
 
@@ -297,6 +309,56 @@ fn sin_cos_f32(x: f32) -> (f32, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Bit patterns across the whole range, with the special values in.
+    fn sweep_f64() -> impl Iterator<Item = f64> {
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::MIN_POSITIVE,
+            5e-324,
+            -5e-324,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1e-300,
+            1e300,
+        ];
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let random = (0..20_000).map(move |_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            f64::from_bits(state)
+        });
+        let plain = (-400..=400).map(|i| f64::from(i) * 0.0173);
+        special
+            .into_iter()
+            .chain(plain)
+            .chain(random)
+            .filter(|v| !v.is_nan())
+    }
+
+    #[test]
+    fn f64_atan2_for_positive_x_is_libm_atan2_to_the_bit() {
+        let xs: Vec<f64> = sweep_f64()
+            .filter(|x| *x > 0.0)
+            .step_by(5)
+            .take(60)
+            .collect();
+        let mut n = 0;
+        for y in sweep_f64() {
+            for &x in &xs {
+                let (got, want) = (y.atan2_native(x), libm::atan2(y, x));
+                assert_eq!(got.to_bits(), want.to_bits(), "atan2({y:e}, {x:e})");
+                n += 1;
+            }
+        }
+        assert!(n > 1_000_000);
+    }
 
     fn ulps(a: f32, b: f32) -> u64 {
         let ord = |x: f32| -> i64 {
