@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
+use std::process::ExitCode;
 
 use serde_json::{json, Value};
 
@@ -957,6 +958,30 @@ fn loop_notes(out: &mut Vec<String>, missed: &dyn Fn(&str) -> bool, r: &Value) {
                 busy.map_or("–".into(), |e| us(&e["p50"])),
                 num(&r["machine"]["sched_rt_runtime_us"]),
             ));
+        }
+    }
+}
+
+/// The end of a bench binary: the results as JSON into `json` (or on stdout), or the error.
+/// Exit codes: 0 written, 1 the file could not be written, 3 the run failed.
+pub fn finish(tool: &str, result: Result<Value, BenchError>, json: Option<&Path>) -> ExitCode {
+    match result {
+        Ok(v) => {
+            if let Some(p) = json {
+                if let Err(e) = std::fs::write(p, format!("{v:#}\n")) {
+                    eprintln!("{tool}: error: {}: {e}", p.display());
+                    return ExitCode::from(1);
+                }
+                eprintln!("{tool}: wrote {}", p.display());
+            } else {
+                println!("{v:#}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            // A progress line may be open.
+            eprintln!("\n{tool}: error: {e}");
+            ExitCode::from(3)
         }
     }
 }

@@ -239,16 +239,6 @@ fn fuzzed_spec(b: &mut Bytes<'_>) -> ControllerSpec {
     s
 }
 
-fn command_of(seq: u64, o: &grasp_core::controller::ControlOutput<f64>) -> CommandSample {
-    let mut c = CommandSample::new(seq);
-    c.forces_n = o.forces_n;
-    c.equilibrating_n = o.equilibrating_n;
-    c.k_n = o.k_n;
-    c.theta_before_rad = o.theta_before_rad;
-    c.theta_rad = o.theta_rad;
-    c
-}
-
 /// `Controller::step` in f64 and f32 on a fuzzed state, for the paper's spec or a fuzzed one.
 pub fn controller_step(data: &[u8]) {
     let mut b = Bytes::new(data);
@@ -280,7 +270,7 @@ pub fn controller_step(data: &[u8]) {
                     all.into_iter().all(|v| v.is_finite()) && o.k_n.is_finite(),
                     "{o:?}"
                 );
-                assert!(command_of(0, &o).validate().is_ok());
+                assert!(CommandSample::from_output(0, &o).validate().is_ok());
             }
             Err(StepError::NonFiniteState { index }) => {
                 assert!(!state[index].is_finite(), "refused finite state[{index}]");

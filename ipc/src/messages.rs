@@ -26,6 +26,7 @@
 use core::fmt;
 use core::mem::{align_of, offset_of, size_of};
 
+use grasp_core::controller::ControlOutput;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Magic number at the start of every sample: the ASCII bytes `GRSP` read as a little-endian
@@ -268,6 +269,21 @@ impl CommandSample {
             flags: 0,
             compute_ns: 0,
         }
+    }
+
+    /// The command carrying a controller step's output, answering sensor sample `seq` (flags and
+    /// `compute_ns` zero).
+    pub fn from_output(seq: u64, out: &ControlOutput<f64>) -> Self {
+        let mut c = Self::new(seq);
+        c.forces_n = out.forces_n;
+        c.equilibrating_n = out.equilibrating_n;
+        c.k_n = out.k_n;
+        c.theta_before_rad = out.theta_before_rad;
+        c.theta_rad = out.theta_rad;
+        c.grip_status = out.status as u8;
+        c.minmax_kind = out.source as u8;
+        c.force_limited = u8::from(out.force_limited);
+        c
     }
 
     /// Checks the header and that every float is finite.

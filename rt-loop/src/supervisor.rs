@@ -455,15 +455,7 @@ impl<'c> Supervisor<'c> {
 
     fn control(&self, s: &SensorSample) -> Result<(CommandSample, ControlOutput<f64>), Reject> {
         let out = self.ctrl.step(&s.state).map_err(|_| Reject::StepRefused)?;
-        let mut cmd = CommandSample::new(s.seq);
-        cmd.forces_n = out.forces_n;
-        cmd.equilibrating_n = out.equilibrating_n;
-        cmd.k_n = out.k_n;
-        cmd.theta_before_rad = out.theta_before_rad;
-        cmd.theta_rad = out.theta_rad;
-        cmd.grip_status = out.status as u8;
-        cmd.minmax_kind = out.source as u8;
-        cmd.force_limited = u8::from(out.force_limited);
+        let cmd = CommandSample::from_output(s.seq, &out);
         if cmd.validate().is_err() {
             return Err(Reject::StepRefused);
         }

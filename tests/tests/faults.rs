@@ -175,14 +175,7 @@ fn fake_controller(
 }
 
 fn good_command(ctrl: &Controller<f64>, seq: u64, state: &[f64; 6]) -> CommandSample {
-    let out = ctrl.step(state).unwrap();
-    let mut c = CommandSample::new(seq);
-    c.forces_n = out.forces_n;
-    c.equilibrating_n = out.equilibrating_n;
-    c.k_n = out.k_n;
-    c.theta_before_rad = out.theta_before_rad;
-    c.theta_rad = out.theta_rad;
-    c
+    CommandSample::from_output(seq, &ctrl.step(state).unwrap())
 }
 
 #[test]

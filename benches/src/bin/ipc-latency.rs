@@ -823,17 +823,10 @@ fn socket_child(args: &Args, grant: &RtGrant, kind: ChildKind) -> Result<(), Ben
         if s.is_end_of_run() {
             return Ok(());
         }
-        let mut cmd = CommandSample::new(s.seq);
-        if let Ok(o) = ctrl.step(&s.state) {
-            cmd.forces_n = o.forces_n;
-            cmd.equilibrating_n = o.equilibrating_n;
-            cmd.k_n = o.k_n;
-            cmd.theta_before_rad = o.theta_before_rad;
-            cmd.theta_rad = o.theta_rad;
-            cmd.grip_status = o.status as u8;
-            cmd.minmax_kind = o.source as u8;
-            cmd.force_limited = u8::from(o.force_limited);
-        }
+        let cmd = match ctrl.step(&s.state) {
+            Ok(o) => CommandSample::from_output(s.seq, &o),
+            Err(_) => CommandSample::new(s.seq),
+        };
         encode_command(&cmd, &mut out);
         sock.send(&out)
             .map_err(|e| BenchError::Transport(format!("send: {e}")))?;
@@ -1011,22 +1004,5 @@ fn main() -> ExitCode {
             }
         };
     }
-    match run(&args) {
-        Ok(v) => {
-            if let Some(p) = &args.json {
-                if let Err(e) = std::fs::write(p, format!("{v:#}\n")) {
-                    eprintln!("ipc-latency: error: {}: {e}", p.display());
-                    return ExitCode::from(1);
-                }
-                eprintln!("ipc-latency: wrote {}", p.display());
-            } else {
-                println!("{v:#}");
-            }
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("\nipc-latency: error: {e}");
-            ExitCode::from(3)
-        }
-    }
+    benches::report::finish("ipc-latency", run(&args), args.json.as_deref())
 }

@@ -344,24 +344,7 @@ fn run(args: &Args) -> Result<Value, BenchError> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    match run(&args) {
-        Ok(v) => {
-            if let Some(p) = &args.json {
-                if let Err(e) = std::fs::write(p, format!("{v:#}\n")) {
-                    eprintln!("loop-timing: error: {}: {e}", p.display());
-                    return ExitCode::from(1);
-                }
-                eprintln!("loop-timing: wrote {}", p.display());
-            } else {
-                println!("{v:#}");
-            }
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("loop-timing: error: {e}");
-            ExitCode::from(3)
-        }
-    }
+    benches::report::finish("loop-timing", run(&args), args.json.as_deref())
 }
 
 #[cfg(test)]

@@ -180,8 +180,9 @@ pub fn args(a: &[&str]) -> Vec<String> {
     a.iter().map(|s| s.to_string()).collect()
 }
 
-/// rt-loop arguments for a run: event wait, no SCHED_FIFO, a report file.
-pub fn rt_args(scenario: &Path, run_id: &str, report: &Path, extra: &[&str]) -> Vec<String> {
+/// Arguments of either binary for a run: the scenario, the run id, event wait, no SCHED_FIFO,
+/// then `own` and `extra`.
+fn run_args(scenario: &Path, run_id: &str, own: &[String], extra: &[&str]) -> Vec<String> {
     let mut v = vec![
         scenario.display().to_string(),
         "--run-id".into(),
@@ -190,30 +191,27 @@ pub fn rt_args(scenario: &Path, run_id: &str, report: &Path, extra: &[&str]) -> 
         "event".into(),
         "--fifo".into(),
         "0".into(),
-        "--report".into(),
-        report.display().to_string(),
     ];
+    v.extend_from_slice(own);
     v.extend(extra.iter().map(|s| s.to_string()));
     v
 }
 
+/// rt-loop arguments for a run: event wait, no SCHED_FIFO, a report file.
+pub fn rt_args(scenario: &Path, run_id: &str, report: &Path, extra: &[&str]) -> Vec<String> {
+    let own = ["--report".into(), report.display().to_string()];
+    run_args(scenario, run_id, &own, extra)
+}
+
 /// plant-sim arguments for a run: event wait, no SCHED_FIFO, an output folder.
 pub fn plant_args(scenario: &Path, run_id: &str, out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut v = vec![
-        scenario.display().to_string(),
-        "--run-id".into(),
-        run_id.into(),
-        "--wait".into(),
-        "event".into(),
-        "--fifo".into(),
-        "0".into(),
+    let own = [
         "--out".into(),
         out.display().to_string(),
         "--peer-timeout-s".into(),
         "30".into(),
     ];
-    v.extend(extra.iter().map(|s| s.to_string()));
-    v
+    run_args(scenario, run_id, &own, extra)
 }
 
 /// Reads a JSON file.
