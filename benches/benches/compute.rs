@@ -150,7 +150,7 @@ fn realtime_setup() -> Result<(), BenchError> {
         .trim()
         .parse()
         .map_err(|_| BenchError::Config("GRASP_BENCH_CPU must be a cpu number".into()))?;
-    let grant = grasp_ipc::rt::setup(Some(cpu), Some(80));
+    let grant = grasp_rt::setup(Some(cpu), Some(80));
     for r in &grant.refusals {
         eprintln!("compute bench: {r}");
     }

@@ -2,7 +2,7 @@
 
 use serde_json::{json, Value};
 
-use grasp_ipc::rt::RtGrant;
+use grasp_rt::RtGrant;
 
 fn read(path: &str) -> Option<String> {
     std::fs::read_to_string(path).ok()

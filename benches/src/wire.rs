@@ -118,7 +118,7 @@ pub fn encode_command(c: &CommandSample, buf: &mut [u8; COMMAND_BYTES]) {
     w.f64s(&[c.k_n]);
     w.f64s(&c.theta_before_rad);
     w.f64s(&c.theta_rad);
-    w.put(&[c.grip_status, c.minmax_kind, c.force_limited, c.flags]);
+    w.put(&[c.grip_status, c.k_source, c.force_limited, c.flags]);
     w.put(&c.compute_ns.to_le_bytes());
 }
 
@@ -136,7 +136,7 @@ pub fn decode_command(buf: &[u8; COMMAND_BYTES]) -> Result<CommandSample, Decode
         theta_before_rad: r.f64s(),
         theta_rad: r.f64s(),
         grip_status: r.u8(),
-        minmax_kind: r.u8(),
+        k_source: r.u8(),
         force_limited: r.u8(),
         flags: r.u8(),
         compute_ns: r.u32(),

@@ -28,8 +28,12 @@
 use crate::minmax::{crossings, feasible_interval, search, Line, Search};
 use crate::real::{max, min, Real};
 
-/// How k is chosen.
+/// How k is chosen. In scenario files and on command lines: `none`, `paper-rule`, `min-max`,
+/// `least-squeeze` (features `serde` and `clap`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum GripPolicy {
     /// No internal force: LQR alone.
     None,

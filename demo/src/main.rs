@@ -7,7 +7,8 @@ use std::time::{Duration, Instant};
 
 use clap::{Parser, ValueEnum};
 use grasp_demo::{plot, trajectory};
-use grasp_design::scenario::Scenario;
+use grasp_config::{Scenario, TimingMode};
+use grasp_ipc::WaitMode;
 use serde_json::{json, Value};
 
 /// Runs SCENARIO end to end: starts the controller (rt-loop) and the plant (plant-sim) as two
@@ -29,11 +30,11 @@ struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Timing mode of the plant: lockstep (reproducible) or realtime (deadlines at the rate).
-    #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
-    mode: ModeArg,
+    #[arg(long, value_enum, default_value_t = TimingMode::Lockstep)]
+    mode: TimingMode,
     /// How both processes wait for samples.
-    #[arg(long, value_enum, default_value_t = WaitArg::BusyPoll)]
-    wait: WaitArg,
+    #[arg(long, value_enum, default_value_t = WaitMode::BusyPoll)]
+    wait: WaitMode,
     /// Folder holding the rt-loop and plant-sim executables.
     #[arg(long)]
     bin_dir: Option<PathBuf>,
@@ -43,18 +44,6 @@ struct Args {
     /// Pin the two processes to CPUs 0 and 1.
     #[arg(long)]
     pin: bool,
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum ModeArg {
-    Lockstep,
-    Realtime,
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum WaitArg {
-    BusyPoll,
-    Event,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -131,9 +120,33 @@ fn terminate(child: &Child) {
         .status();
 }
 
+/// Designs the scenario's gain on the host (`grasp-design gains SCENARIO --out FILE`), the
+/// table rt-loop runs on.
+fn make_gains(a: &Args, bin: &Path) -> Result<PathBuf, String> {
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let file = a.out.join("gains.json");
+    let exe = bin.join("grasp-design");
+    let out = Command::new(&exe)
+        .arg("gains")
+        .arg(&a.scenario)
+        .arg("--out")
+        .arg(&file)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("starting {}: {e}", exe.display()))?;
+    if !out.status.success() {
+        return Err(format!(
+            "designing the gain: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    Ok(file)
+}
+
 fn run_once(
     a: &Args,
     bin: &Path,
+    gains: &Path,
     s: &Scenario,
     label: &str,
     lqr_alone: bool,
@@ -145,6 +158,8 @@ fn run_once(
     let mut ctl = Command::new(bin.join("rt-loop"));
     ctl.arg(&a.scenario)
         .args(["--run-id", &run_id, "--wait", &wait])
+        .arg("--gains")
+        .arg(gains)
         .arg("--report")
         .arg(dir.join("rt-report.json"))
         .stdin(Stdio::null());
@@ -260,8 +275,10 @@ fn main() -> ExitCode {
             }
         },
     };
-    let runs = run_once(&a, &bin, &s, "optimized", false)
-        .and_then(|o| run_once(&a, &bin, &s, "unoptimized", true).map(|u| (o, u)));
+    let runs = make_gains(&a, &bin).and_then(|g| {
+        run_once(&a, &bin, &g, &s, "optimized", false)
+            .and_then(|o| run_once(&a, &bin, &g, &s, "unoptimized", true).map(|u| (o, u)))
+    });
     let (opt, unopt) = match runs {
         Ok(r) => r,
         Err(e) => {

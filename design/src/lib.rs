@@ -8,5 +8,4 @@ pub mod cli_lqr;
 pub mod cli_minmax;
 pub mod gains;
 pub mod lqr;
-pub mod scenario;
 pub mod survey;

@@ -4,7 +4,7 @@ use std::io::{self, Write};
 use std::path::Path;
 use std::process::ExitCode;
 
-use grasp_design::scenario::Scenario;
+use grasp_config::Scenario;
 use grasp_design::{cli_lqr, cli_minmax, gains, survey};
 
 const HELP: &str = "\
@@ -13,7 +13,9 @@ grasp-design: host tool of the planar grasp controller
 USAGE:
   grasp-design lqr                     one LQR problem, JSON on stdin
   grasp-design minmax                  friction-angle min-max problems, JSON lines on stdin
-  grasp-design gains SCENARIO [--rust] the gain table of a scenario file
+  grasp-design gains SCENARIO [--out FILE | --rust]
+                                       the gain of a scenario file: JSON, a gains file, or
+                                       the table grasp-core compiles in
   grasp-design survey [--count N] [--seed S]
                                        how often the min-max is unbounded on random grasps
 
@@ -34,9 +36,13 @@ minmax
 
 gains SCENARIO
   Designs and verifies the scenario's gain (continuous or discrete LQR as the file says) and
-  prints {\"scenario\",\"design\",\"rate_hz\",\"k\",\"s\",\"poles\",\"residual\"} as JSON; with --rust, the
-  ControllerSpec source that grasp-core embeds (core/src/gains/NAME.rs; scripts/regen-gains
-  rewrites them all).
+  prints {\"scenario\",\"design\",\"design_digest\",\"rate_hz\",\"k\",\"s\",\"poles\",\"residual\"} as JSON.
+  --out FILE  writes the gains file rt-loop runs on (rt-loop SCENARIO --gains FILE): the gain,
+              its poles and residual, and the digest of the scenario values it was designed
+              from (model, weights, design, and the rate of a discrete design); rt-loop
+              refuses a gains file whose digest differs from its scenario's.
+  --rust      prints the GainTable source that grasp-core compiles in (core/src/gains/NAME.rs;
+              scripts/regen-gains rewrites them all).
 
 survey
   Draws random grasps (default 100000, seed 1) and prints the share of optimal, unbounded and
@@ -73,9 +79,18 @@ fn main() -> ExitCode {
 fn run_gains(args: &[String]) -> i32 {
     let mut path = None;
     let mut rust = false;
-    for a in args {
+    let mut out_file: Option<String> = None;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
         match a.as_str() {
             "--rust" => rust = true,
+            "--out" => match it.next() {
+                Some(f) => out_file = Some(f.clone()),
+                None => {
+                    eprintln!("error: gains: --out needs a file name");
+                    return 2;
+                }
+            },
             s if s.starts_with('-') => {
                 eprintln!("error: gains: unknown option '{s}'");
                 return 2;
@@ -87,6 +102,10 @@ fn run_gains(args: &[String]) -> i32 {
         eprintln!("error: gains: missing SCENARIO (a scenario .toml file)");
         return 2;
     };
+    if rust && out_file.is_some() {
+        eprintln!("error: gains: --rust and --out exclude each other");
+        return 2;
+    }
     let s = match Scenario::load(Path::new(&path)) {
         Ok(s) => s,
         Err(e) => {
@@ -101,6 +120,25 @@ fn run_gains(args: &[String]) -> i32 {
             return 2;
         }
     };
+    if let Some(f) = out_file {
+        let file = gains::gains_file(&s, &d);
+        let text = match serde_json::to_string_pretty(&file) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("error: gains: {e}");
+                return 1;
+            }
+        };
+        if let Err(e) = std::fs::write(&f, text + "\n") {
+            eprintln!("error: {f}: {e}");
+            return 1;
+        }
+        eprintln!(
+            "grasp-design: {f}: gain of '{}' (design digest {}, residual {:.1e})",
+            s.name, file.design_digest, file.residual
+        );
+        return 0;
+    }
     let mut out = io::stdout().lock();
     let res = if rust {
         write!(out, "{}", gains::rust_table(&s, &d.gain))
@@ -114,6 +152,7 @@ fn run_gains(args: &[String]) -> i32 {
         let v = serde_json::json!({
             "scenario": s.name,
             "design": if d.problem.discrete { "discrete" } else { "continuous" },
+            "design_digest": grasp_config::gains::digest_hex(s.design_digest()),
             "rate_hz": s.control.rate_hz,
             "k": rows(&d.solution.k),
             "s": rows(&d.solution.s),

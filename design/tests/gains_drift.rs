@@ -3,7 +3,8 @@
 
 use std::path::Path;
 
-use grasp_design::{gains, scenario::Scenario};
+use grasp_config::Scenario;
+use grasp_design::gains;
 
 #[test]
 fn committed_gain_tables_match_their_scenarios() {

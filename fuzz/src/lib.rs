@@ -26,7 +26,8 @@ use grasp_core::controller::{Controller, ControllerSpec, StepError};
 use grasp_core::gains::PAPER;
 use grasp_core::minmax::{lines_from_geometry, solve, MinMax};
 use grasp_core::policy::{GripLimits, GripPolicy};
-use grasp_design::scenario::{FaultSpec, Scenario, SAFE_HOLD_FLAG};
+use grasp_config::{FaultSpec, Scenario};
+use grasp_ipc::SAFE_HOLD_FLAG;
 use grasp_ipc::{CommandSample, Header, SensorSample};
 use rt_loop::supervisor::{Action, Limits, Reject, Supervisor, SupervisorConfig};
 
@@ -355,7 +356,7 @@ pub fn decode(data: &[u8]) {
     c.k_n = f64::from_le_bytes(b.array());
     c.theta_before_rad = f64s(&mut b);
     c.theta_rad = f64s(&mut b);
-    [c.grip_status, c.minmax_kind, c.force_limited, c.flags] = b.array();
+    [c.grip_status, c.k_source, c.force_limited, c.flags] = b.array();
     c.compute_ns = u32::from_le_bytes(b.array());
     if c.validate().is_ok() {
         let all = c

@@ -1,20 +1,18 @@
 //! Sensor and command samples exchanged between `rt-loop` (controller) and `plant-sim` (plant
 //! simulator) over iceoryx2 shared memory.
 //!
-//! * [`messages`]: the fixed-size `#[repr(C)]` wire format and its validation.
-//! * [`link`]: the transport, [`PlantLink`] and [`ControllerLink`].
+//! * [`messages`]: the fixed-size `#[repr(C)]` wire format and its validation, nothing else.
+//! * [`link`]: the transport, [`PlantLink`] and [`ControllerLink`], built on the messages.
 
-pub mod event_log;
 pub mod link;
 pub mod messages;
-pub mod rt;
 
 pub use link::{
-    cleanup_dead_nodes, unique_run_id, ControllerLink, LinkError, PlantLink, TransportError,
-    WaitMode, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
+    cleanup_dead_nodes, quiet_transport_logs, unique_run_id, ControllerLink, LinkError,
+    PlantLink, TransportError, WaitMode, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
 };
 pub use messages::{
     CommandSample, DecodeError, Header, SensorSample, CONTACT1_SLIPPING, CONTACT1_TOUCHING,
     CONTACT2_SLIPPING, CONTACT2_TOUCHING, END_OF_RUN, KIND_COMMAND, KIND_SENSOR, MAGIC,
-    PROTOCOL_VERSION, VERSION_OVERRIDE_ENV,
+    PROTOCOL_VERSION, SAFE_HOLD_FLAG, VERSION_OVERRIDE_ENV,
 };

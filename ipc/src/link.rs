@@ -85,7 +85,7 @@ use iceoryx2::prelude::{
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::messages::{
-    CommandSample, DecodeError, Message, SensorSample, PROTOCOL_VERSION, VERSION_OVERRIDE_ENV,
+    CommandSample, DecodeError, Header, SensorSample, PROTOCOL_VERSION, VERSION_OVERRIDE_ENV,
 };
 
 type Svc = ipc::Service;
@@ -133,10 +133,49 @@ const PEER_POLL_SLICE: Duration = Duration::from_millis(5);
 /// Busy-poll iterations between two checks of the peer's port count.
 const PEER_CHECK_SPINS: u32 = 64;
 
+/// Messages that travel over a link (implemented by [`SensorSample`] and [`CommandSample`]).
+pub(crate) trait Message: Copy + fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static {
+    /// Checks the header and the content.
+    fn validate(&self) -> Result<(), DecodeError>;
+    /// The header, for stamping the outgoing version.
+    fn header_mut(&mut self) -> &mut Header;
+    /// The receive buffer of a subscriber to this message (samples).
+    const BUFFER_SIZE: usize;
+}
+
+impl Message for SensorSample {
+    const BUFFER_SIZE: usize = SENSOR_BUFFER_SIZE;
+    fn validate(&self) -> Result<(), DecodeError> {
+        SensorSample::validate(self)
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+}
+
+impl Message for CommandSample {
+    const BUFFER_SIZE: usize = COMMAND_BUFFER_SIZE;
+    fn validate(&self) -> Result<(), DecodeError> {
+        CommandSample::validate(self)
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+}
+
+/// Lowers iceoryx2's own logging to errors (it otherwise warns that no config file was loaded,
+/// which is the intended set-up here). Call once at start-up.
+pub fn quiet_transport_logs() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+}
+
 /// How a receiver waits for the next sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
 pub enum WaitMode {
     /// Spin on the subscriber (lowest latency, burns a core).
+    #[default]
     BusyPoll,
     /// Block on an iceoryx2 event listener that the peer notifies after every send.
     Event,

@@ -11,7 +11,7 @@
 //!
 //! When the environment variable [`VERSION_OVERRIDE_ENV`] is set to an integer when a link is
 //! opened, that process stamps this number instead of [`PROTOCOL_VERSION`] into the header of
-//! every sample it sends (see `crate::link`). The variable is read once, when the link is
+//! every sample it sends (the links do it). The variable is read once, when the link is
 //! opened, never per message. It exists only to test the version-mismatch refusal with the
 //! real binaries; do not set it in production.
 
@@ -28,6 +28,12 @@ use core::mem::{align_of, offset_of, size_of};
 
 use grasp_core::controller::ControlOutput;
 use iceoryx2::prelude::ZeroCopySend;
+
+/// [`CommandSample::flags`] bit that rt-loop sets on its safe-hold commands (sensor stale or
+/// sample refused): the command carries no feedback, it freezes the last command's equilibrating
+/// part and the last feasible squeeze. plant-sim (real time) accepts such a command, whatever
+/// sample it names, as a sign that the controller is alive and asks to hold.
+pub const SAFE_HOLD_FLAG: u8 = 1 << 0;
 
 /// Magic number at the start of every sample: the ASCII bytes `GRSP` read as a little-endian
 /// `u32`.
@@ -241,11 +247,11 @@ pub struct CommandSample {
     pub theta_rad: [f64; 2],
     /// Grip status code (defined by the controller).
     pub grip_status: u8,
-    /// Kind of min-max solution used (defined by the controller).
-    pub minmax_kind: u8,
+    /// Where the internal force k came from: `grasp_core::policy::KSource as u8`.
+    pub k_source: u8,
     /// Non-zero when the command was limited by the force limits.
     pub force_limited: u8,
-    /// Additional flags (defined by the controller).
+    /// Flags: [`SAFE_HOLD_FLAG`].
     pub flags: u8,
     /// Computation time of this command (ns).
     pub compute_ns: u32,
@@ -264,7 +270,7 @@ impl CommandSample {
             theta_before_rad: [0.0; 2],
             theta_rad: [0.0; 2],
             grip_status: 0,
-            minmax_kind: 0,
+            k_source: 0,
             force_limited: 0,
             flags: 0,
             compute_ns: 0,
@@ -281,7 +287,7 @@ impl CommandSample {
         c.theta_before_rad = out.theta_before_rad;
         c.theta_rad = out.theta_rad;
         c.grip_status = out.status as u8;
-        c.minmax_kind = out.source as u8;
+        c.k_source = out.source as u8;
         c.force_limited = u8::from(out.force_limited);
         c
     }
@@ -294,36 +300,6 @@ impl CommandSample {
         check_finite("k_n", &[self.k_n])?;
         check_finite("theta_before_rad", &self.theta_before_rad)?;
         check_finite("theta_rad", &self.theta_rad)
-    }
-}
-
-/// Messages that travel over a link (implemented by [`SensorSample`] and [`CommandSample`]).
-pub(crate) trait Message: Copy + fmt::Debug + ZeroCopySend + 'static {
-    /// Checks the header and the content.
-    fn validate(&self) -> Result<(), DecodeError>;
-    /// The header, for stamping the outgoing version.
-    fn header_mut(&mut self) -> &mut Header;
-    /// The receive buffer of a subscriber to this message (samples).
-    const BUFFER_SIZE: usize;
-}
-
-impl Message for SensorSample {
-    const BUFFER_SIZE: usize = crate::link::SENSOR_BUFFER_SIZE;
-    fn validate(&self) -> Result<(), DecodeError> {
-        SensorSample::validate(self)
-    }
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
-    }
-}
-
-impl Message for CommandSample {
-    const BUFFER_SIZE: usize = crate::link::COMMAND_BUFFER_SIZE;
-    fn validate(&self) -> Result<(), DecodeError> {
-        CommandSample::validate(self)
-    }
-    fn header_mut(&mut self) -> &mut Header {
-        &mut self.header
     }
 }
 
@@ -349,7 +325,7 @@ const _: () = {
     assert!(offset_of!(CommandSample, theta_before_rad) == 88);
     assert!(offset_of!(CommandSample, theta_rad) == 104);
     assert!(offset_of!(CommandSample, grip_status) == 120);
-    assert!(offset_of!(CommandSample, minmax_kind) == 121);
+    assert!(offset_of!(CommandSample, k_source) == 121);
     assert!(offset_of!(CommandSample, force_limited) == 122);
     assert!(offset_of!(CommandSample, flags) == 123);
     assert!(offset_of!(CommandSample, compute_ns) == 124);

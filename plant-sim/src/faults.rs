@@ -22,7 +22,7 @@
 //! `drop` wins over `delay`, which wins over `dup`. `stuck` acts on the actuators alone (a
 //! command timeout's `release` does not free a stuck actuator either).
 
-use grasp_design::scenario::{FaultKind, FaultSpec, FaultWhen};
+use grasp_config::{FaultKind, FaultSpec, FaultWhen};
 
 use crate::sensor::Rng;
 

@@ -1,7 +1,7 @@
 //! What the plant saw of the controller and of the injected faults: a fixed-size event log
 //! written in the loop without allocating, and the process's peak memory.
 
-use grasp_design::scenario::FaultKind;
+use grasp_config::FaultKind;
 
 /// Events kept: the first half and the last half of this many; the rest are counted.
 pub const EVENT_CAPACITY: usize = 2048;
@@ -59,7 +59,7 @@ pub struct Event {
 }
 
 /// The fixed-size event log: the first and last `EVENT_CAPACITY / 2` events.
-pub type EventLog = grasp_ipc::event_log::EventLog<Event, HALF>;
+pub type EventLog = grasp_rt::event_log::EventLog<Event, HALF>;
 
 /// Peak resident set size of this process (`VmHWM` in /proc/self/status), kB.
 pub fn peak_rss_kb() -> Option<u64> {

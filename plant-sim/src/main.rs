@@ -4,10 +4,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use clap::{Parser, ValueEnum};
-use grasp_design::scenario::{FaultSpec, Scenario};
-use grasp_ipc::{rt, WaitMode};
-use plant_sim::run::{self, Mode, RunConfig, RunError};
+use clap::Parser;
+use grasp_config::{FaultSpec, Scenario};
+use grasp_ipc::WaitMode;
+use grasp_rt as rt;
+use grasp_config::TimingMode;
+use plant_sim::run::{self, RunConfig, RunError};
 
 /// Simulates the grasped object for the controller process `rt-loop`: rigid-body dynamics with
 /// environment springs (RK4 sub-steps, zero-order hold of each command), Coulomb contacts that
@@ -39,13 +41,13 @@ struct Args {
     run_id: String,
     /// Timing: lockstep (one period per command, reproducible) or realtime (deadlines at the
     /// control rate; late commands are counted and the previous one held).
-    #[arg(long, value_enum, default_value_t = ModeArg::Lockstep)]
-    mode: ModeArg,
+    #[arg(long, value_enum, default_value_t = TimingMode::Lockstep)]
+    mode: TimingMode,
     /// How to wait for commands: busy-poll (lowest latency, burns a core) or event (blocking
     /// in lockstep; in realtime it spins 200 us after each send, then polls every 50 us, because
     /// the event wait's timeout is only as fine as the kernel tick).
-    #[arg(long, value_enum, default_value_t = WaitArg::BusyPoll)]
-    wait: WaitArg,
+    #[arg(long, value_enum, default_value_t = WaitMode::BusyPoll)]
+    wait: WaitMode,
     /// Directory for trajectory.csv and plant-summary.json.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -86,23 +88,9 @@ struct Args {
     controller_loss_timeout_s: f64,
 }
 
-/// Timing mode on the command line.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum ModeArg {
-    Lockstep,
-    Realtime,
-}
-
-/// Wait mode on the command line.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum WaitArg {
-    BusyPoll,
-    Event,
-}
-
 fn main() -> ExitCode {
     let a = Args::parse();
-    rt::quiet_transport_logs();
+    grasp_ipc::quiet_transport_logs();
     let mut scenario = match Scenario::load(&a.scenario) {
         Ok(s) => s,
         Err(e) => {
@@ -152,14 +140,8 @@ fn main() -> ExitCode {
     let cfg = RunConfig {
         scenario,
         run_id: a.run_id,
-        wait: match a.wait {
-            WaitArg::BusyPoll => WaitMode::BusyPoll,
-            WaitArg::Event => WaitMode::Event,
-        },
-        mode: match a.mode {
-            ModeArg::Lockstep => Mode::Lockstep,
-            ModeArg::Realtime => Mode::RealTime,
-        },
+        wait: a.wait,
+        mode: a.mode,
         out_dir: a.out,
         label: a.label,
         progress: a.progress,

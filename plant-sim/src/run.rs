@@ -2,10 +2,10 @@
 //! receives, records the trajectory and the figures of the run.
 //!
 //! Two timing modes:
-//! * [`Mode::Lockstep`]: the plant advances one period when the command for the current sample
+//! * [`TimingMode::Lockstep`]: the plant advances one period when the command for the current sample
 //!   arrives, as fast as possible. Nothing depends on wall time, so two runs give byte-identical
 //!   trajectory files.
-//! * [`Mode::RealTime`]: sensor samples go out on absolute deadlines `t0 + i T`; a command that
+//! * [`TimingMode::Realtime`]: sensor samples go out on absolute deadlines `t0 + i T`; a command that
 //!   has not arrived by the next deadline is late: the previous command is held (zero-order
 //!   hold) and the late command is counted. (With the event wait mode the plant polls the link
 //!   rather than block past its deadline, see `POLL_SLEEP`.) After `command_timeout_periods` late periods in a row the
@@ -56,9 +56,11 @@ use std::time::{Duration, Instant};
 
 use std::collections::VecDeque;
 
-use grasp_design::scenario::{FaultKind, FaultSpec, Scenario, TimeoutAction, SAFE_HOLD_FLAG};
+use grasp_config::{FaultKind, FaultSpec, Scenario, TimeoutAction, TimingMode};
+use grasp_ipc::SAFE_HOLD_FLAG;
+use grasp_rt as rt;
 use grasp_ipc::{
-    cleanup_dead_nodes, rt, CommandSample, DecodeError, LinkError, PlantLink, SensorSample,
+    cleanup_dead_nodes, CommandSample, DecodeError, LinkError, PlantLink, SensorSample,
     WaitMode, CONTACT1_SLIPPING, CONTACT1_TOUCHING, CONTACT2_SLIPPING, CONTACT2_TOUCHING,
     END_OF_RUN,
 };
@@ -69,24 +71,6 @@ use crate::faults::Injector;
 use crate::health::{peak_rss_kb, Event, EventKind, EventLog};
 use crate::sensor::{Rng, SensorModel};
 
-/// Timing mode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Mode {
-    /// One period per command, as fast as possible, reproducible.
-    Lockstep,
-    /// Absolute deadlines at the control rate.
-    RealTime,
-}
-
-impl Mode {
-    /// The name used on command lines and in reports.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Lockstep => "lockstep",
-            Self::RealTime => "realtime",
-        }
-    }
-}
 
 /// How a run is set up.
 #[derive(Clone, Debug)]
@@ -98,7 +82,7 @@ pub struct RunConfig {
     /// How the plant waits for commands.
     pub wait: WaitMode,
     /// Timing mode.
-    pub mode: Mode,
+    pub mode: TimingMode,
     /// Where trajectory.csv and plant-summary.json go.
     pub out_dir: Option<PathBuf>,
     /// Label of the progress line.
@@ -128,7 +112,7 @@ pub struct RunConfig {
 impl RunConfig {
     /// A configuration with the scenario's faults, trajectory recording on, and the given
     /// essentials; the rest at their defaults (no pinning, no SCHED_FIFO, 10 s peer timeout).
-    pub fn new(scenario: Scenario, run_id: &str, wait: WaitMode, mode: Mode) -> Self {
+    pub fn new(scenario: Scenario, run_id: &str, wait: WaitMode, mode: TimingMode) -> Self {
         let faults = scenario.faults.specs().unwrap_or_default();
         let fault_seed = scenario.faults.seed;
         Self {
@@ -241,7 +225,7 @@ pub struct CommandFields {
     /// Grip status code.
     pub grip_status: u8,
     /// Source of k.
-    pub minmax_kind: u8,
+    pub k_source: u8,
     /// k at the force limit.
     pub force_limited: u8,
 }
@@ -255,7 +239,7 @@ impl From<&CommandSample> for CommandFields {
             theta_before_rad: c.theta_before_rad,
             theta_rad: c.theta_rad,
             grip_status: c.grip_status,
-            minmax_kind: c.minmax_kind,
+            k_source: c.k_source,
             force_limited: c.force_limited,
         }
     }
@@ -428,7 +412,7 @@ enum Reply {
 
 /// The plant's side of the controller connection: counters, events and the lost state.
 struct Peer {
-    mode: Mode,
+    mode: TimingMode,
     exit_on_loss: bool,
     loss_timeout: Option<Duration>,
     peer_timeout: Duration,
@@ -549,7 +533,7 @@ impl Peer {
                 return Err(RunError::ControllerGone { seq });
             }
             let now = Instant::now();
-            if self.lost && self.mode == Mode::Lockstep {
+            if self.lost && self.mode == TimingMode::Lockstep {
                 if rt::terminated(stop) {
                     return Err(RunError::Interrupted { cycles: seq });
                 }
@@ -560,7 +544,7 @@ impl Peer {
             }
             if self.lost {
                 if self.check_back(link, seq) {
-                    if self.mode == Mode::Lockstep {
+                    if self.mode == TimingMode::Lockstep {
                         // Our history reaches the new controller with this send.
                         let _ = link.send(*sample);
                         until = Instant::now() + self.peer_timeout;
@@ -571,8 +555,8 @@ impl Peer {
                 continue;
             }
             let got = match self.mode {
-                Mode::Lockstep => link.recv_timeout((until - now).min(LOCKSTEP_SLICE)),
-                Mode::RealTime if link.wait_mode() == WaitMode::Event => match link.try_recv() {
+                TimingMode::Lockstep => link.recv_timeout((until - now).min(LOCKSTEP_SLICE)),
+                TimingMode::Realtime if link.wait_mode() == WaitMode::Event => match link.try_recv() {
                     // Its ports left the services: gone cleanly (a dead peer keeps them until
                     // it is cleaned up). Two atomic loads.
                     Ok(None) if !link.peer_connected() => Err(LinkError::PeerGone),
@@ -586,7 +570,7 @@ impl Peer {
                     }
                     other => other,
                 },
-                Mode::RealTime => link.recv_timeout(until - now),
+                TimingMode::Realtime => link.recv_timeout(until - now),
             };
             match got {
                 Ok(Some(c)) => {
@@ -601,7 +585,7 @@ impl Peer {
                         self.answered = Some(seq);
                         return Ok(Reply::Answer(c));
                     }
-                    if hold && c.seq < seq && self.mode == Mode::RealTime {
+                    if hold && c.seq < seq && self.mode == TimingMode::Realtime {
                         self.heartbeat_holds += 1;
                         self.heartbeat = Some(c);
                     } else if hold && c.seq < seq {
@@ -613,7 +597,7 @@ impl Peer {
                     }
                 }
                 Ok(None) => {
-                    if self.mode == Mode::Lockstep && !link.peer_alive() {
+                    if self.mode == TimingMode::Lockstep && !link.peer_alive() {
                         let dead = link.peer_connected();
                         self.lose(seq, dead)?;
                     }
@@ -621,7 +605,7 @@ impl Peer {
                 Err(LinkError::PeerGone) => self.lose(seq, false)?,
                 Err(LinkError::Decode(e)) => {
                     self.refuse(&e)?;
-                    if self.mode == Mode::Lockstep {
+                    if self.mode == TimingMode::Lockstep {
                         return Ok(Reply::Refused);
                     }
                 }
@@ -714,7 +698,7 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
             return Err(RunError::Interrupted { cycles: seq });
         }
         let deadline = t0 + period_d.mul_f64(seq as f64);
-        if cfg.mode == Mode::RealTime {
+        if cfg.mode == TimingMode::Realtime {
             sleep_until(deadline);
             let late_by = Instant::now().saturating_duration_since(deadline);
             let _ = lateness.record((late_by.as_nanos() as u64).max(1));
@@ -780,10 +764,10 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         let expect = sent_now && pf.nan.is_none();
         // In real time, sample 0 is a start handshake: its answer is waited for (at most the
         // peer timeout), then the clock starts.
-        let handshake = cfg.mode == Mode::RealTime && seq == 0 && expect;
+        let handshake = cfg.mode == TimingMode::Realtime && seq == 0 && expect;
         let reply = match cfg.mode {
-            Mode::Lockstep if !expect => Reply::Nothing,
-            Mode::RealTime if !handshake => peer.wait(
+            TimingMode::Lockstep if !expect => Reply::Nothing,
+            TimingMode::Realtime if !handshake => peer.wait(
                 &mut link,
                 seq,
                 &sample,
@@ -844,7 +828,7 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
                     peer.log(EventKind::CommandTimeout, seq, 0);
                 }
                 let since = u64::from(late_run.saturating_sub(timeout_periods));
-                if cfg.mode == Mode::RealTime
+                if cfg.mode == TimingMode::Realtime
                     && late_run >= timeout_periods
                     && !peer.lost
                     && since.is_multiple_of(liveness_periods)
@@ -950,7 +934,7 @@ pub fn write_trajectory(path: &Path, rows: &[Row]) -> Result<(), RunError> {
         let _ = write!(
             s,
             ",{},{},{}",
-            c.grip_status, c.minmax_kind, c.force_limited
+            c.grip_status, c.k_source, c.force_limited
         );
         for b in r.touching.iter().chain(&r.slipping) {
             let _ = write!(s, ",{}", u8::from(*b));

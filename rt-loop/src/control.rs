@@ -3,11 +3,15 @@
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use grasp_core::controller::{Controller, ControllerSpec};
+use std::path::Path;
+
+use grasp_config::{GainSource, GainsError};
+use grasp_core::controller::{ConfigError, Controller, ControllerSpec};
 use grasp_core::gains;
 use grasp_core::policy::GripPolicy;
-use grasp_design::scenario::Scenario;
-use grasp_ipc::{cleanup_dead_nodes, rt, ControllerLink, DecodeError, LinkError, WaitMode};
+use grasp_config::Scenario;
+use grasp_ipc::{cleanup_dead_nodes, ControllerLink, DecodeError, LinkError, WaitMode};
+use grasp_rt as rt;
 use hdrhistogram::Histogram;
 
 use crate::events::Event;
@@ -37,10 +41,12 @@ pub struct LoopConfig {
 /// Why the controller could not start or stopped with an error.
 #[derive(Debug)]
 pub enum LoopError {
-    /// The gain could not be designed, or the committed table disagrees with the scenario.
-    Gain(String),
+    /// No gain table for the scenario, or a stale one.
+    Gain(GainsError),
     /// The controller rejected its configuration.
-    Config(String),
+    Config(ConfigError),
+    /// A histogram could not be made.
+    Histogram(hdrhistogram::CreationError),
     /// The link failed.
     Link(LinkError),
     /// The plant speaks another protocol version: refused, never misread.
@@ -50,8 +56,9 @@ pub enum LoopError {
 impl std::fmt::Display for LoopError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Gain(m) => write!(f, "gain: {m}"),
-            Self::Config(m) => write!(f, "controller: {m}"),
+            Self::Gain(e) => write!(f, "{e}"),
+            Self::Config(e) => write!(f, "controller: {e}"),
+            Self::Histogram(e) => write!(f, "histogram: {e:?}"),
             Self::Link(e) => write!(f, "{e}"),
             Self::ProtocolMismatch(e) => write!(f, "refusing the plant's samples: {e}"),
         }
@@ -121,29 +128,17 @@ pub fn peak_rss_kb() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// Designs the scenario's gain, and when `grasp-core` embeds a table of the same name, checks
-/// that the two agree (the committed table must not drift from its scenario file).
-pub fn build_spec(s: &Scenario) -> Result<ControllerSpec, LoopError> {
-    let d = grasp_design::gains::design(s).map_err(|e| LoopError::Gain(e.to_string()))?;
-    let spec = s.spec(d.gain);
-    for table in [&gains::PAPER] {
-        if table.name == spec.name {
-            let drift = table
-                .gain
-                .iter()
-                .flatten()
-                .zip(spec.gain.iter().flatten())
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            if drift > 1e-9 {
-                return Err(LoopError::Gain(format!(
-                    "the gain table embedded for '{}' differs from the scenario's design by {drift:e}: run scripts/regen-gains",
-                    spec.name
-                )));
-            }
-        }
-    }
-    Ok(spec)
+/// The controller spec of a scenario, with the gain precomputed on the host (a gains file, or
+/// the table grasp-core compiles in for the scenario's name). Nothing here solves a Riccati
+/// equation; a missing or stale table is refused with the command that makes a fresh one.
+pub fn build_spec(
+    s: &Scenario,
+    scenario_path: &Path,
+    gains_file: Option<&Path>,
+) -> Result<(ControllerSpec, GainSource), LoopError> {
+    let (gain, source) = grasp_config::gains::resolve(s, scenario_path, gains_file, gains::ALL)
+        .map_err(LoopError::Gain)?;
+    Ok((s.spec(gain), source))
 }
 
 /// Builds the controller for a spec and a policy.
@@ -151,11 +146,11 @@ pub fn build_controller(
     spec: &ControllerSpec,
     policy: GripPolicy,
 ) -> Result<Controller<f64>, LoopError> {
-    Controller::with_policy(spec, policy).map_err(|e| LoopError::Config(e.to_string()))
+    Controller::with_policy(spec, policy).map_err(LoopError::Config)
 }
 
 fn histogram(max: u64) -> Result<Histogram<u64>, LoopError> {
-    Histogram::new_with_bounds(1, max, 3).map_err(|e| LoopError::Config(e.to_string()))
+    Histogram::new_with_bounds(1, max, 3).map_err(LoopError::Histogram)
 }
 
 /// Sends a command. A transport failure (the plant is going away) is counted, not fatal: the

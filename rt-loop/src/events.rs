@@ -70,7 +70,7 @@ pub struct Event {
 }
 
 /// The fixed-size event log: the first and last `EVENT_CAPACITY / 2` events.
-pub type EventLog = grasp_ipc::event_log::EventLog<Event, HALF>;
+pub type EventLog = grasp_rt::event_log::EventLog<Event, HALF>;
 
 #[cfg(test)]
 mod tests {

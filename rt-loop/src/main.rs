@@ -4,15 +4,17 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use grasp_core::policy::GripPolicy;
-use grasp_design::scenario::Scenario;
-use grasp_ipc::{rt, WaitMode};
+use grasp_config::Scenario;
+use grasp_ipc::WaitMode;
+use grasp_rt as rt;
 use rt_loop::control::{self, LoopConfig, LoopError};
 use rt_loop::supervisor::SupervisorConfig;
 
-/// The real-time grasp controller. Loads and validates the scenario, designs and verifies its
-/// LQR gain (and checks it against the table grasp-core embeds), locks memory, pins to a CPU and
+/// The real-time grasp controller. Loads and validates the scenario and its gain, precomputed
+/// on the host (--gains FILE, or the table compiled in for the scenario; nothing here solves a
+/// Riccati equation), locks memory, pins to a CPU and
 /// asks for SCHED_FIFO when permitted (saying once when not), then answers each sensor sample
 /// from plant-sim with a fingertip command: U = U_ff - K (X - X_target), its equilibrating
 /// part, and the internal force of the grip policy. Ends when the plant ends the run, or on
@@ -35,15 +37,20 @@ use rt_loop::supervisor::SupervisorConfig;
 struct Args {
     /// Scenario file (TOML).
     scenario: PathBuf,
+    /// Gains file made on the host by `grasp-design gains SCENARIO --out FILE`. Without it, the
+    /// table grasp-core compiles in for the scenario's name is used. Either is refused when it
+    /// was designed from other scenario values (its digest says so).
+    #[arg(long, value_name = "FILE")]
+    gains: Option<PathBuf>,
     /// Run id shared with plant-sim; separates the iceoryx2 services of concurrent runs.
     #[arg(long)]
     run_id: String,
     /// How to wait for sensor samples: busy-poll (lowest latency, burns a core) or event.
-    #[arg(long, value_enum, default_value_t = WaitArg::BusyPoll)]
-    wait: WaitArg,
+    #[arg(long, value_enum, default_value_t = WaitMode::BusyPoll)]
+    wait: WaitMode,
     /// Override the scenario's grip policy (none = LQR alone, for comparison).
     #[arg(long, value_enum)]
-    policy: Option<PolicyArg>,
+    policy: Option<GripPolicy>,
     /// Seconds to wait for the plant to connect.
     #[arg(long, default_value_t = 10.0)]
     peer_timeout_s: f64,
@@ -71,20 +78,6 @@ struct Args {
     plant_loss_timeout_s: f64,
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum WaitArg {
-    BusyPoll,
-    Event,
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum PolicyArg {
-    None,
-    PaperRule,
-    MinMax,
-    LeastSqueeze,
-}
-
 fn fail(code: u8, msg: impl std::fmt::Display) -> ExitCode {
     eprintln!("rt-loop: error: {msg}");
     ExitCode::from(code)
@@ -92,7 +85,7 @@ fn fail(code: u8, msg: impl std::fmt::Display) -> ExitCode {
 
 fn main() -> ExitCode {
     let a = Args::parse();
-    rt::quiet_transport_logs();
+    grasp_ipc::quiet_transport_logs();
     let scenario = match Scenario::load(&a.scenario) {
         Ok(s) => s,
         Err(e) => return fail(2, e),
@@ -110,17 +103,12 @@ fn main() -> ExitCode {
         }
         supervisor.stale_after_periods = n;
     }
-    let spec = match control::build_spec(&scenario) {
+    let (spec, gain_source) = match control::build_spec(&scenario, &a.scenario, a.gains.as_deref()) {
         Ok(s) => s,
         Err(e) => return fail(2, e),
     };
-    let policy = match a.policy {
-        None => spec.policy,
-        Some(PolicyArg::None) => GripPolicy::None,
-        Some(PolicyArg::PaperRule) => GripPolicy::PaperRule,
-        Some(PolicyArg::MinMax) => GripPolicy::MinMax,
-        Some(PolicyArg::LeastSqueeze) => GripPolicy::LeastSqueeze,
-    };
+    eprintln!("rt-loop: gain from the {gain_source}");
+    let policy = a.policy.unwrap_or(spec.policy);
     let ctrl = match control::build_controller(&spec, policy) {
         Ok(c) => c,
         Err(e) => return fail(2, e),
@@ -131,10 +119,7 @@ fn main() -> ExitCode {
     };
     let cfg = LoopConfig {
         run_id: a.run_id,
-        wait: match a.wait {
-            WaitArg::BusyPoll => WaitMode::BusyPoll,
-            WaitArg::Event => WaitMode::Event,
-        },
+        wait: a.wait,
         peer_timeout: Duration::from_secs_f64(a.peer_timeout_s),
         cpu: a.cpu,
         fifo: (a.fifo > 0).then_some(a.fifo),

@@ -51,7 +51,8 @@ use grasp_core::controller::{ControlOutput, Controller};
 use grasp_core::friction::angle_of;
 use grasp_core::policy::{GripStatus, KSource};
 use grasp_core::real::rotate;
-use grasp_design::scenario::{Scenario, SAFE_HOLD_FLAG};
+use grasp_config::Scenario;
+use grasp_ipc::SAFE_HOLD_FLAG;
 use grasp_ipc::{CommandSample, DecodeError, SensorSample};
 
 use crate::events::{Event, EventKind, EventLog, StaleCause};
@@ -497,7 +498,7 @@ impl<'c> Supervisor<'c> {
         cmd.theta_before_rad = before;
         cmd.theta_rad = theta;
         cmd.grip_status = status as u8;
-        cmd.minmax_kind = if h.k == 0.0 {
+        cmd.k_source = if h.k == 0.0 {
             KSource::Zero as u8
         } else {
             h.k_source

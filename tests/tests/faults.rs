@@ -23,7 +23,7 @@ use common_faults::{
 };
 use grasp_core::controller::Controller;
 use grasp_core::gains::PAPER;
-use grasp_design::scenario::SAFE_HOLD_FLAG;
+use grasp_ipc::SAFE_HOLD_FLAG;
 use grasp_ipc::{
     unique_run_id, CommandSample, ControllerLink, PlantLink, SensorSample, WaitMode, END_OF_RUN,
     KIND_COMMAND,

@@ -39,7 +39,7 @@ use benches::{machine, BenchError};
 use clap::{Parser, ValueEnum};
 use grasp_core::controller::Controller;
 use grasp_core::gains;
-use grasp_ipc::rt::{self, RtGrant};
+use grasp_rt::{self as rt, RtGrant};
 use grasp_ipc::{CommandSample, PlantLink, SensorSample, WaitMode, END_OF_RUN};
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
@@ -994,7 +994,7 @@ fn run(args: &Args) -> Result<Value, BenchError> {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    rt::quiet_transport_logs();
+    grasp_ipc::quiet_transport_logs();
     if let Some(kind) = args.child {
         return match run_child(&args, kind) {
             Ok(()) => ExitCode::SUCCESS,

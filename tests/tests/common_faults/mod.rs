@@ -37,7 +37,7 @@ pub fn lockstep_shared() -> RwLockReadGuard<'static, ()> {
 
 /// CLOCK_MONOTONIC, ns: the clock of the reports' event times.
 pub fn now_ns() -> u64 {
-    grasp_ipc::rt::monotonic_ns()
+    grasp_rt::monotonic_ns()
 }
 
 /// A scratch folder for one test, removed when dropped (kept when the test panicked).

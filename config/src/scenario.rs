@@ -5,12 +5,15 @@
 //! path; a value out of range names the field and says what is wrong. Unknown keys are refused,
 //! so a misspelt key never falls back to a default silently.
 
+use std::hash::Hasher as _;
 use std::path::Path;
 
 use grasp_core::controller::ControllerSpec;
 use grasp_core::model::GraspModel;
 use grasp_core::policy::GripPolicy;
 use serde::Deserialize;
+
+use crate::faults::FaultsSection;
 
 /// A scenario, as read from its file.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -87,7 +90,7 @@ pub struct FrictionSection {
 }
 
 /// How the gain is designed.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, serde::Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum GainDesign {
     /// CARE on the continuous model (the paper's design), applied at the control rate.
@@ -119,37 +122,12 @@ pub struct ControlSection {
     pub rate_hz: f64,
 }
 
-/// Grip policy names in files.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "kebab-case")]
-pub enum PolicyName {
-    /// No internal force.
-    None,
-    /// The paper's root rule.
-    PaperRule,
-    /// The exact min-max.
-    MinMax,
-    /// Least squeeze within the friction margin.
-    LeastSqueeze,
-}
-
-impl From<PolicyName> for GripPolicy {
-    fn from(p: PolicyName) -> Self {
-        match p {
-            PolicyName::None => GripPolicy::None,
-            PolicyName::PaperRule => GripPolicy::PaperRule,
-            PolicyName::MinMax => GripPolicy::MinMax,
-            PolicyName::LeastSqueeze => GripPolicy::LeastSqueeze,
-        }
-    }
-}
-
 /// `[grip]`
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct GripSection {
     /// Policy.
-    pub policy: PolicyName,
+    pub policy: GripPolicy,
     /// Friction margin of the least squeeze, degrees.
     pub margin_deg: f64,
     /// Largest internal force |k|, N.
@@ -169,7 +147,7 @@ pub struct RunSection {
 }
 
 /// What the actuators do when commands stop arriving.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum TimeoutAction {
     /// Keep applying the last command.
@@ -177,6 +155,27 @@ pub enum TimeoutAction {
     Hold,
     /// Apply no force.
     Release,
+}
+
+/// How the plant keeps time.
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimingMode {
+    /// One period per command, stepped on the controller's answer: reproducible bit for bit.
+    #[default]
+    Lockstep,
+    /// Absolute deadlines at the control rate; a late command is counted and the last one held.
+    Realtime,
+}
+
+impl TimingMode {
+    /// The name on command lines and in records.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Lockstep => "lockstep",
+            Self::Realtime => "realtime",
+        }
+    }
 }
 
 /// `[plant]` (all optional).
@@ -213,13 +212,6 @@ impl Default for PlantSection {
     }
 }
 
-/// `CommandSample::flags` bit that rt-loop sets on its safe-hold commands (sensor stale or
-/// sample refused): the command carries no feedback, it freezes the last command's equilibrating
-/// part and the last feasible squeeze. plant-sim (real time) accepts such a command, whatever
-/// sample it names, as a sign that the controller is alive and asks to hold. Kept here, in the
-/// crate both processes share, so that both sides use the same bit.
-pub const SAFE_HOLD_FLAG: u8 = 1 << 0;
-
 /// `[watchdog]` (all optional): how rt-loop screens sensor samples and when it calls the sensor
 /// stale. The defaults suit the paper scenario with a wide margin (its run stays within 0.45 m
 /// of the target, 2.8 m/s, 0.15 rad and 0.9 rad/s).
@@ -255,265 +247,10 @@ impl Default for WatchdogSection {
     }
 }
 
-/// `[faults]` (all optional): faults plant-sim injects into its own sensor samples and
-/// actuators, from a seeded generator of their own (the sensor noise is not disturbed).
-///
-/// ```toml
-/// [faults]
-/// seed = 7
-/// inject = ["drop:0.01", "nan:0.001", "freeze:1.0-1.2", "stuck:2.0-2.1", "delay:0.001:2"]
-/// ```
-///
-/// See [`FaultSpec`] for the grammar of one entry.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct FaultsSection {
-    /// Seed of the fault generator (0 is a valid seed).
-    pub seed: u64,
-    /// The faults, one [`FaultSpec`] each.
-    pub inject: Vec<String>,
-}
-
-impl FaultsSection {
-    /// The parsed faults (validated by [`Scenario::validate`]).
-    pub fn specs(&self) -> Result<Vec<FaultSpec>, ScenarioError> {
-        self.inject
-            .iter()
-            .enumerate()
-            .map(|(i, t)| FaultSpec::parse(t).map_err(|r| field(&format!("faults.inject[{i}]"), r)))
-            .collect()
-    }
-}
-
-/// The kind of an injected fault.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum FaultKind {
-    /// `drop`: the sensor sample is not sent.
-    Drop,
-    /// `nan`: one state component of the sensor sample is replaced by NaN.
-    Nan,
-    /// `dup`: the sensor sample is sent twice.
-    Duplicate,
-    /// `delay`: the sensor sample is held back and sent after the samples of the next
-    /// `periods` periods (so it arrives out of order).
-    Delay,
-    /// `freeze`: the sensor repeats its last measurement, value and time stamp.
-    Freeze,
-    /// `stuck`: the actuators keep the force they had when the fault began and ignore commands.
-    Stuck,
-}
-
-impl FaultKind {
-    /// The name in fault specs.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Drop => "drop",
-            Self::Nan => "nan",
-            Self::Duplicate => "dup",
-            Self::Delay => "delay",
-            Self::Freeze => "freeze",
-            Self::Stuck => "stuck",
-        }
-    }
-
-    /// Every kind, in the order reports list them.
-    pub const ALL: [FaultKind; 6] = [
-        Self::Drop,
-        Self::Nan,
-        Self::Duplicate,
-        Self::Delay,
-        Self::Freeze,
-        Self::Stuck,
-    ];
-}
-
-/// When an injected fault acts.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum FaultWhen {
-    /// At each period, independently, with this probability (0 to 1).
-    Probability(f64),
-    /// Over the simulated time window `[from_s, to_s)`, repeated every `every_s` seconds when
-    /// given.
-    Window {
-        /// Start, s of simulated time.
-        from_s: f64,
-        /// End (exclusive), s.
-        to_s: f64,
-        /// Repetition period, s (greater than the window's length).
-        every_s: Option<f64>,
-    },
-}
-
-impl FaultWhen {
-    /// Whether a window is active at simulated time `t_s` (always false for a probability).
-    pub fn window_active(&self, t_s: f64) -> bool {
-        match *self {
-            Self::Probability(_) => false,
-            Self::Window {
-                from_s,
-                to_s,
-                every_s,
-            } => {
-                if t_s < from_s {
-                    return false;
-                }
-                let len = to_s - from_s;
-                let rel = match every_s {
-                    Some(e) => (t_s - from_s) % e,
-                    None => t_s - from_s,
-                };
-                rel < len
-            }
-        }
-    }
-}
-
-/// One injected fault: `KIND:WHEN[:PERIODS]`.
-///
-/// * `KIND`: `drop`, `nan`, `dup`, `delay`, `freeze` or `stuck` ([`FaultKind`]).
-/// * `WHEN`: a probability per period `P` (0 to 1; `drop`, `nan`, `dup`, `delay` only), or a
-///   window of simulated time `T0-T1` in seconds, optionally repeated: `T0-T1/EVERY`.
-/// * `PERIODS`: for `delay` only, how many periods the sample is held back (1 to 1000,
-///   default 1).
-///
-/// Examples: `drop:0.01`, `nan:0.001`, `dup:0.001`, `delay:0.001:2`, `drop:1.0-1.05`,
-/// `freeze:1.0-1.2`, `stuck:2.0-2.1`, `freeze:5-5.2/30` (0.2 s every 30 s from 5 s).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FaultSpec {
-    /// What happens.
-    pub kind: FaultKind,
-    /// When.
-    pub when: FaultWhen,
-    /// `delay` only: periods the sample is held back (1 otherwise).
-    pub periods: u32,
-}
-
-impl FaultSpec {
-    /// Parses one spec; the error says what is wrong.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        let mut parts = text.trim().split(':');
-        let kind_txt = parts.next().unwrap_or_default();
-        let kind = FaultKind::ALL
-            .into_iter()
-            .find(|k| k.name() == kind_txt)
-            .ok_or_else(|| {
-                format!(
-                    "{text:?}: unknown fault kind {kind_txt:?} (expected drop, nan, dup, delay, freeze or stuck)"
-                )
-            })?;
-        let when_txt = parts.next().ok_or_else(|| {
-            format!("{text:?}: expected KIND:WHEN, e.g. drop:0.01 or freeze:1.0-1.2")
-        })?;
-        let periods_txt = parts.next();
-        if parts.next().is_some() {
-            return Err(format!("{text:?}: too many ':' fields"));
-        }
-        let num = |t: &str, what: &str| -> Result<f64, String> {
-            t.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| format!("{text:?}: {what} {t:?} is not a finite number"))
-        };
-        let when = if let Some((range, every)) = split_window(when_txt) {
-            let (a, b) = range;
-            let from_s = num(a, "window start")?;
-            let to_s = num(b, "window end")?;
-            if !(from_s >= 0.0 && to_s > from_s) {
-                return Err(format!(
-                    "{text:?}: the window must satisfy 0 <= T0 < T1 (found {from_s}-{to_s})"
-                ));
-            }
-            let every_s = match every {
-                Some(e) => {
-                    let e = num(e, "repetition period")?;
-                    if e <= to_s - from_s {
-                        return Err(format!(
-                            "{text:?}: the repetition period {e} s must be longer than the window ({} s)",
-                            to_s - from_s
-                        ));
-                    }
-                    Some(e)
-                }
-                None => None,
-            };
-            FaultWhen::Window {
-                from_s,
-                to_s,
-                every_s,
-            }
-        } else {
-            let p = num(when_txt, "probability")?;
-            if !(0.0..=1.0).contains(&p) {
-                return Err(format!(
-                    "{text:?}: the probability must be 0 to 1 (found {p})"
-                ));
-            }
-            if matches!(kind, FaultKind::Freeze | FaultKind::Stuck) {
-                return Err(format!(
-                    "{text:?}: {} takes a time window T0-T1, not a probability",
-                    kind.name()
-                ));
-            }
-            FaultWhen::Probability(p)
-        };
-        let periods = match periods_txt {
-            None => 1,
-            Some(t) if kind == FaultKind::Delay => match t.trim().parse::<u32>() {
-                Ok(n) if (1..=1000).contains(&n) => n,
-                _ => {
-                    return Err(format!(
-                        "{text:?}: the delay must be 1 to 1000 periods (found {t:?})"
-                    ))
-                }
-            },
-            Some(_) => {
-                return Err(format!(
-                    "{text:?}: only delay takes a third field (periods)"
-                ))
-            }
-        };
-        Ok(Self {
-            kind,
-            when,
-            periods,
-        })
-    }
-}
-
-/// Splits `T0-T1[/EVERY]` into its parts; `None` when the text is not a window.
-fn split_window(t: &str) -> Option<((&str, &str), Option<&str>)> {
-    let (range, every) = match t.split_once('/') {
-        Some((r, e)) => (r, Some(e)),
-        None => (t, None),
-    };
-    // A leading '-' would be a negative number, not a range.
-    let dash = range.get(1..)?.find('-')? + 1;
-    Some(((range.get(..dash)?, range.get(dash + 1..)?), every))
-}
-
-impl std::fmt::Display for FaultSpec {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}:", self.kind.name())?;
-        match self.when {
-            FaultWhen::Probability(p) => write!(f, "{p}")?,
-            FaultWhen::Window {
-                from_s,
-                to_s,
-                every_s,
-            } => {
-                write!(f, "{from_s}-{to_s}")?;
-                if let Some(e) = every_s {
-                    write!(f, "/{e}")?;
-                }
-            }
-        }
-        if self.kind == FaultKind::Delay && self.periods != 1 {
-            write!(f, ":{}", self.periods)?;
-        }
-        Ok(())
-    }
-}
+/// Lowest control rate a scenario may ask for, Hz.
+pub const MIN_RATE_HZ: f64 = 1.0;
+/// Highest control rate a scenario may ask for, Hz.
+pub const MAX_RATE_HZ: f64 = 100_000.0;
 
 /// What is wrong with a scenario file.
 #[derive(Debug, Clone, PartialEq)]
@@ -658,13 +395,19 @@ impl Scenario {
         if let Some(n) = &self.lqr.n {
             matrix("lqr.n", n, 6, 4)?;
         }
-        positive("control.rate_hz", self.control.rate_hz)?;
+        let rate = self.control.rate_hz;
+        if !(rate.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate)) {
+            return Err(field(
+                "control.rate_hz",
+                format!("must be {MIN_RATE_HZ} to {MAX_RATE_HZ} Hz (found {rate})"),
+            ));
+        }
         let g = &self.grip;
         if !(g.margin_deg.is_finite() && g.margin_deg >= 0.0) {
             return Err(field("grip.margin_deg", "must be a finite number >= 0"));
         }
         let cone = self.friction.mu.atan().to_degrees();
-        if g.policy == PolicyName::LeastSqueeze && g.margin_deg >= cone {
+        if g.policy == GripPolicy::LeastSqueeze && g.margin_deg >= cone {
             return Err(field(
                 "grip.margin_deg",
                 format!("must be below the friction-cone angle atan(mu) = {cone:.3} degrees"),
@@ -701,8 +444,8 @@ impl Scenario {
         if let Some(l) = p.actuator_limit_n {
             positive("plant.actuator_limit_n", l)?;
         }
-        if p.command_timeout_periods == 0 {
-            return Err(field("plant.command_timeout_periods", "must be at least 1"));
+        if p.command_timeout_periods == 0 || p.command_timeout_periods > 100_000 {
+            return Err(field("plant.command_timeout_periods", "must be 1 to 100000"));
         }
         let w = &self.watchdog;
         if w.stale_after_periods == 0 || w.stale_after_periods > 100_000 {
@@ -759,10 +502,9 @@ impl Scenario {
         Ok(())
     }
 
-    /// The validated grasp model. Leaks nothing (it needs no name): `validate` calls it on
-    /// every parse, and the fuzzer parses millions of scenarios.
+    /// The validated grasp model.
     pub fn model(&self) -> Result<GraspModel<f64>, grasp_core::model::ModelError> {
-        self.spec_named([[0.0; 6]; 4], "").model::<f64>()
+        self.spec([[0.0; 6]; 4]).model::<f64>()
     }
 
     /// Number of control periods of the run.
@@ -775,19 +517,58 @@ impl Scenario {
         1.0 / self.control.rate_hz
     }
 
-    /// The controller spec for a given gain. The name is leaked once to give it a `'static`
-    /// lifetime (a handful of bytes per scenario loaded, at start-up).
-    pub fn spec(&self, gain: [[f64; 6]; 4]) -> ControllerSpec {
-        self.spec_named(gain, Box::leak(self.name.clone().into_boxed_str()))
+    /// Control period, integer nanoseconds (the rate is bounded by validation, so this is 10 us
+    /// to 1 s).
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.control.rate_hz).round() as u64
     }
 
-    fn spec_named(&self, gain: [[f64; 6]; 4], name: &'static str) -> ControllerSpec {
+    /// FNV-1a 64 digest of exactly the values the LQR gain is designed from: mass, inertia,
+    /// environment stiffness and contact points (they make A and B; the normals, the rest pose,
+    /// friction, grip, target and run do not enter the gain), Q, R, N, the design and, for a
+    /// discrete design only, the control rate. A gain table that carries another digest was
+    /// designed from other values: it is stale for this scenario.
+    pub fn design_digest(&self) -> u64 {
+        let mut h = fnv::FnvHasher::default();
+        let mut put = |tag: &[u8], v: &[f64]| {
+            h.write(tag);
+            h.write(&(v.len() as u64).to_le_bytes());
+            for x in v {
+                h.write(&x.to_bits().to_le_bytes());
+            }
+        };
+        put(b"mass", &[self.object.mass_kg]);
+        put(b"inertia", &[self.object.inertia_kg_m2]);
+        put(b"stiffness", &self.environment.stiffness);
+        for c in &self.contacts {
+            put(b"contact", &c.position_m);
+        }
+        for row in &self.lqr.q {
+            put(b"q", row);
+        }
+        for row in &self.lqr.r {
+            put(b"r", row);
+        }
+        for row in self.lqr.n.iter().flatten() {
+            put(b"n", row);
+        }
+        match self.lqr.design {
+            GainDesign::Continuous => put(b"continuous", &[]),
+            GainDesign::Discrete => put(b"discrete", &[self.control.rate_hz]),
+        }
+        h.finish()
+    }
+
+    /// The controller spec of this scenario with a given gain. `ControllerSpec::name` is a
+    /// `&'static str` naming a compiled-in table; a spec made from a file at run time has the
+    /// empty name (the scenario is named by [`Scenario::name`]), so nothing is leaked.
+    pub fn spec(&self, gain: [[f64; 6]; 4]) -> ControllerSpec {
         let c = |i: usize| self.contacts.get(i).cloned();
         let (c1, c2) = (c(0), c(1));
         let pos = |c: &Option<ContactSection>| c.as_ref().map_or([0.0; 2], |c| c.position_m);
         let nrm = |c: &Option<ContactSection>| c.as_ref().map_or([0.0; 2], |c| c.normal);
         ControllerSpec {
-            name,
+            name: "",
             mass_kg: self.object.mass_kg,
             inertia_kg_m2: self.object.inertia_kg_m2,
             stiffness: self.environment.stiffness,
@@ -798,7 +579,7 @@ impl Scenario {
             gain,
             target: self.run.target,
             initial_state: self.run.initial_state,
-            policy: self.grip.policy.into(),
+            policy: self.grip.policy,
             margin_rad: self.grip.margin_deg.to_radians(),
             max_grip_force_n: self.grip.max_force_n,
             rate_hz: self.control.rate_hz,
@@ -810,6 +591,7 @@ impl Scenario {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+    use crate::faults::{FaultKind, FaultSpec, FaultWhen};
 
     fn paper_text() -> String {
         std::fs::read_to_string(concat!(

@@ -135,9 +135,3 @@ pub fn termination_flag() -> io::Result<Arc<AtomicBool>> {
 pub fn terminated(flag: &AtomicBool) -> bool {
     flag.load(Ordering::Relaxed)
 }
-
-/// Lowers iceoryx2's own logging to errors (it otherwise warns that no config file was loaded,
-/// which is the intended set-up here). Call once at start-up.
-pub fn quiet_transport_logs() {
-    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
-}

@@ -1,0 +1,688 @@
+//! One record type per output file, shared by the process that writes it and every reader
+//! (grasp-demo, the end-to-end tests, the benchmarks):
+//!
+//! | file | type | written by |
+//! |---|---|---|
+//! | `trajectory.csv` | [`TrajectoryRow`], one per control period | plant-sim ([`TrajectoryWriter`], streamed) |
+//! | `plant-summary.json` | [`PlantSummary`] | plant-sim |
+//! | `rt-report.json` | [`RtReport`] | rt-loop |
+//! | `summary.json` | [`Summary`] | grasp-demo |
+//!
+//! No schema is kept as a header string or read back by string keys: the csv header comes from
+//! the field names of [`TrajectoryRow`], the JSON keys from the fields of the summary types.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use grasp_config::{TimeoutAction, TimingMode};
+use grasp_core::policy::GripPolicy;
+use grasp_ipc::WaitMode;
+use serde::{Deserialize, Serialize};
+
+mod bit {
+    //! A `bool` as `0` / `1` in csv files.
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &bool, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u8(u8::from(*v))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<bool, D::Error> {
+        match u8::deserialize(d)? {
+            0 => Ok(false),
+            1 => Ok(true),
+            n => Err(serde::de::Error::custom(format!("expected 0 or 1, found {n}"))),
+        }
+    }
+}
+
+/// One control period of a run, as plant-sim recorded it: the state at the start of the
+/// period, the command applied over it, and what the contacts did. Angles in degrees (NaN where
+/// a fingertip force vanishes), forces in the base frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryRow {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// x, m.
+    pub x_m: f64,
+    /// x', m/s.
+    pub vx_m_s: f64,
+    /// y, m.
+    pub y_m: f64,
+    /// y', m/s.
+    pub vy_m_s: f64,
+    /// phi, rad.
+    pub phi_rad: f64,
+    /// phi', rad/s.
+    pub omega_rad_s: f64,
+    /// Commanded fingertip force 1, x, N (with the internal force).
+    pub f1x_n: f64,
+    /// Commanded fingertip force 1, y, N.
+    pub f1y_n: f64,
+    /// Commanded fingertip force 2, x, N.
+    pub f2x_n: f64,
+    /// Commanded fingertip force 2, y, N.
+    pub f2y_n: f64,
+    /// Equilibrating part of force 1, x, N.
+    pub fe1x_n: f64,
+    /// Equilibrating part of force 1, y, N.
+    pub fe1y_n: f64,
+    /// Equilibrating part of force 2, x, N.
+    pub fe2x_n: f64,
+    /// Equilibrating part of force 2, y, N.
+    pub fe2y_n: f64,
+    /// Internal force k, N (negative squeezes).
+    pub k_n: f64,
+    /// Friction angle of the equilibrating force 1, degrees.
+    pub theta1_before_deg: f64,
+    /// Friction angle of the equilibrating force 2, degrees.
+    pub theta2_before_deg: f64,
+    /// Friction angle of the commanded force 1, degrees.
+    pub theta1_deg: f64,
+    /// Friction angle of the commanded force 2, degrees.
+    pub theta2_deg: f64,
+    /// `grasp_core::policy::GripStatus as u8` (0 held, 1 slip risk, 2 pulling).
+    pub grip_status: u8,
+    /// `grasp_core::policy::KSource as u8`.
+    pub k_source: u8,
+    /// The policy's k hit the grip force limit.
+    #[serde(with = "bit")]
+    pub force_limited: bool,
+    /// Contact 1 touched during the period.
+    #[serde(with = "bit")]
+    pub touching1: bool,
+    /// Contact 2 touched during the period.
+    #[serde(with = "bit")]
+    pub touching2: bool,
+    /// Contact 1 slipped during the period.
+    #[serde(with = "bit")]
+    pub slipping1: bool,
+    /// Contact 2 slipped during the period.
+    #[serde(with = "bit")]
+    pub slipping2: bool,
+    /// Force actually applied at contact 1, x, N (after actuator limits and contact).
+    pub applied1x_n: f64,
+    /// Applied force at contact 1, y, N.
+    pub applied1y_n: f64,
+    /// Applied force at contact 2, x, N.
+    pub applied2x_n: f64,
+    /// Applied force at contact 2, y, N.
+    pub applied2y_n: f64,
+    /// The command for this period came late (real time) and the previous one was held.
+    #[serde(with = "bit")]
+    pub late: bool,
+}
+
+impl TrajectoryRow {
+    /// `[x, x', y, y', phi, phi']`.
+    pub fn state(&self) -> [f64; 6] {
+        [
+            self.x_m,
+            self.vx_m_s,
+            self.y_m,
+            self.vy_m_s,
+            self.phi_rad,
+            self.omega_rad_s,
+        ]
+    }
+
+    /// Commanded fingertip forces `[f1x, f1y, f2x, f2y]`, N.
+    pub fn forces_n(&self) -> [f64; 4] {
+        [self.f1x_n, self.f1y_n, self.f2x_n, self.f2y_n]
+    }
+
+    /// Equilibrating forces `[fe1x, fe1y, fe2x, fe2y]`, N.
+    pub fn equilibrating_n(&self) -> [f64; 4] {
+        [self.fe1x_n, self.fe1y_n, self.fe2x_n, self.fe2y_n]
+    }
+
+    /// Applied forces `[f1x, f1y, f2x, f2y]`, N.
+    pub fn applied_n(&self) -> [f64; 4] {
+        [
+            self.applied1x_n,
+            self.applied1y_n,
+            self.applied2x_n,
+            self.applied2y_n,
+        ]
+    }
+
+    /// Friction angles of the equilibrating forces, degrees.
+    pub fn theta_before_deg(&self) -> [f64; 2] {
+        [self.theta1_before_deg, self.theta2_before_deg]
+    }
+
+    /// Friction angles of the commanded forces, degrees.
+    pub fn theta_deg(&self) -> [f64; 2] {
+        [self.theta1_deg, self.theta2_deg]
+    }
+
+    /// Whether each contact touched.
+    pub fn touching(&self) -> [bool; 2] {
+        [self.touching1, self.touching2]
+    }
+
+    /// Whether each contact slipped.
+    pub fn slipping(&self) -> [bool; 2] {
+        [self.slipping1, self.slipping2]
+    }
+}
+
+/// Why a record file could not be written or read.
+#[derive(Debug)]
+pub enum RecordError {
+    /// The file could not be opened, written or read.
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A csv row is malformed (the message has the line and the field).
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// The csv crate's error.
+        source: csv::Error,
+    },
+    /// A JSON record is malformed or lacks a key (the message names it, with line and column).
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// serde_json's error.
+        source: serde_json::Error,
+    },
+}
+
+impl std::fmt::Display for RecordError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Io { path, source } => write!(f, "{}: {source}", path.display()),
+            Self::Csv { path, source } => write!(f, "{}: {source}", path.display()),
+            Self::Json { path, source } => write!(f, "{}: {source}", path.display()),
+        }
+    }
+}
+
+impl std::error::Error for RecordError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Io { source, .. } => Some(source),
+            Self::Csv { source, .. } => Some(source),
+            Self::Json { source, .. } => Some(source),
+        }
+    }
+}
+
+/// Streams trajectory rows to a csv file as the run goes (buffered; memory does not grow with
+/// the run's length).
+pub struct TrajectoryWriter {
+    path: PathBuf,
+    w: csv::Writer<BufWriter<File>>,
+}
+
+impl TrajectoryWriter {
+    /// Creates (truncates) the file; the header is written with the first row.
+    pub fn create(path: &Path) -> Result<Self, RecordError> {
+        let f = File::create(path).map_err(|source| RecordError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            w: csv::Writer::from_writer(BufWriter::with_capacity(1 << 16, f)),
+        })
+    }
+
+    /// Appends one row.
+    pub fn write(&mut self, row: &TrajectoryRow) -> Result<(), RecordError> {
+        self.w.serialize(row).map_err(|source| RecordError::Csv {
+            path: self.path.clone(),
+            source,
+        })
+    }
+
+    /// Flushes everything to the file.
+    pub fn finish(mut self) -> Result<(), RecordError> {
+        self.w.flush().map_err(|source| RecordError::Io {
+            path: self.path.clone(),
+            source,
+        })
+    }
+}
+
+/// Reads a whole trajectory.csv.
+pub fn read_trajectory(path: &Path) -> Result<Vec<TrajectoryRow>, RecordError> {
+    let mut r = csv::Reader::from_path(path).map_err(|source| RecordError::Csv {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    r.deserialize()
+        .collect::<Result<Vec<TrajectoryRow>, _>>()
+        .map_err(|source| RecordError::Csv {
+            path: path.to_path_buf(),
+            source,
+        })
+}
+
+/// Writes a JSON record (pretty, with a final newline).
+pub fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<(), RecordError> {
+    let io = |source| RecordError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = BufWriter::new(File::create(path).map_err(io)?);
+    serde_json::to_writer_pretty(&mut f, v).map_err(|source| RecordError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    f.write_all(b"\n").map_err(io)?;
+    f.flush().map_err(io)
+}
+
+/// Reads a JSON record.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, RecordError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RecordError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| RecordError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Percentiles of a histogram, in the unit its field name says.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Quantiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+    /// Number of values.
+    pub samples: u64,
+}
+
+/// One event of a process's event log.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EventRecord {
+    /// What happened (the process's event names).
+    pub kind: String,
+    /// When, CLOCK_MONOTONIC ns (comparable between the processes of one machine).
+    pub t_ns: u64,
+    /// The last sequence number seen.
+    pub seq: u64,
+    /// A span the event measures, ns (0 when none).
+    pub span_ns: u64,
+}
+
+/// What the operating system granted a process.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RtRecord {
+    /// `mlockall` succeeded.
+    pub memory_locked: bool,
+    /// The CPU the process is pinned to.
+    pub pinned_cpu: Option<usize>,
+    /// The SCHED_FIFO priority granted.
+    pub fifo_priority: Option<i32>,
+}
+
+/// Injected faults by kind (plant-sim).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FaultCounts {
+    /// Sensor samples not sent.
+    pub drop: u64,
+    /// Sensor samples with a NaN component.
+    pub nan: u64,
+    /// Sensor samples sent twice.
+    pub dup: u64,
+    /// Sensor samples held back.
+    pub delay: u64,
+    /// Periods with a frozen sensor.
+    pub freeze: u64,
+    /// Periods with stuck actuators.
+    pub stuck: u64,
+}
+
+/// The `faults` part of [`PlantSummary`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultsRecord {
+    /// Seed of the fault generator.
+    pub seed: u64,
+    /// The fault specs in force, in the grammar of `plant-sim --fault`.
+    pub specs: Vec<String>,
+    /// What was injected.
+    pub injected: FaultCounts,
+    /// Delayed samples not sent because the run ended first.
+    pub delay_skipped: u64,
+}
+
+/// Commands plant-sim refused, by reason.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RefusedCommands {
+    /// A non-finite number.
+    pub non_finite: u64,
+    /// Not a grasp sample.
+    pub bad_magic: u64,
+    /// A sensor sample where a command was expected.
+    pub wrong_kind: u64,
+    /// All of them.
+    pub total: u64,
+}
+
+/// The controller as plant-sim saw it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ControllerHealth {
+    /// Times the controller was lost (left or died).
+    pub losses: u64,
+    /// Times a controller came back.
+    pub returns: u64,
+    /// Recoveries from a command timeout.
+    pub recoveries: u64,
+    /// Longest time to recover from a command timeout, ms.
+    pub max_recover_ms: f64,
+}
+
+/// `plant-summary.json`: plant-sim's account of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlantSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Timing mode.
+    pub mode: TimingMode,
+    /// How the plant waited for commands.
+    pub wait: WaitMode,
+    /// Control periods simulated.
+    pub cycles: u64,
+    /// Real time: periods whose command came after the deadline (the previous one was held).
+    pub late_commands: u64,
+    /// Command timeouts (no command for `command_timeout_periods`).
+    pub command_timeouts: u64,
+    /// Commands that answered an older sample than the last one sent.
+    pub stale_commands: u64,
+    /// Transitions of a contact from sticking to slipping.
+    pub slip_events: u64,
+    /// Transitions of a contact from touching to not touching.
+    pub contact_losses: u64,
+    /// Periods with a force clipped by the actuator limit.
+    pub saturations: u64,
+    /// Sensor sample sent to command received, measured by the plant, us.
+    pub latency_us: Quantiles,
+    /// Real time: periods that began after their deadline had passed.
+    pub deadline_misses: u64,
+    /// Injected faults.
+    pub faults: FaultsRecord,
+    /// Refused commands.
+    pub refused_commands: RefusedCommands,
+    /// Commands carrying the safe-hold flag.
+    pub hold_commands: u64,
+    /// Safe-hold heartbeats applied.
+    pub heartbeat_holds: u64,
+    /// Heartbeats not applied (lock-step, or a fresh answer was there).
+    pub ignored_heartbeats: u64,
+    /// Answers to a sample already answered.
+    pub repeat_answers: u64,
+    /// The controller's losses and returns.
+    pub controller: ControllerHealth,
+    /// Samples the transport failed to send.
+    pub send_errors: u64,
+    /// The event log (first and last events).
+    pub events: Vec<EventRecord>,
+    /// Events recorded in all.
+    pub events_total: u64,
+    /// Peak resident memory, kB.
+    pub peak_rss_kb: Option<u64>,
+    /// What the actuators do on a command timeout.
+    pub on_command_timeout: TimeoutAction,
+    /// Periods without a command that make a timeout.
+    pub command_timeout_periods: u32,
+    /// Real time: wake-up lateness after each deadline, us.
+    pub wakeup_lateness_us: Quantiles,
+    /// What the OS granted.
+    pub rt: RtRecord,
+}
+
+/// Commands by grip status.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StatusCounts {
+    /// Both fingers push inside their cones.
+    pub held: u64,
+    /// A force outside its cone.
+    pub slip_risk: u64,
+    /// A finger would pull.
+    pub pulling: u64,
+}
+
+/// Commands by the source of k.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct KSourceCounts {
+    /// No internal force.
+    pub zero: u64,
+    /// A crossing of eq 12.
+    pub crossing: u64,
+    /// The min-max limit, held at the force limit.
+    pub limit: u64,
+    /// Paper rule without a real root.
+    pub no_root: u64,
+    /// The least squeeze.
+    pub least_squeeze: u64,
+    /// Best effort within the force limit.
+    pub best_effort: u64,
+    /// No k makes both fingers push.
+    pub infeasible: u64,
+}
+
+/// Samples rt-loop refused, by reason.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RejectCounts {
+    /// A non-finite state component.
+    pub non_finite: u64,
+    /// Not a grasp sample.
+    pub bad_magic: u64,
+    /// A command where a sensor sample was expected.
+    pub wrong_kind: u64,
+    /// Position error out of range.
+    pub position_range: u64,
+    /// Angle error out of range.
+    pub angle_range: u64,
+    /// Speed out of range.
+    pub speed_range: u64,
+    /// Angular speed out of range.
+    pub angular_speed_range: u64,
+    /// An exact repeat of the last measurement.
+    pub frozen: u64,
+    /// The controller refused the step.
+    pub step_refused: u64,
+}
+
+/// Sequence tracking of rt-loop.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SequenceCounts {
+    /// Forward jumps by more than one.
+    pub gaps: u64,
+    /// Samples missing in those gaps.
+    pub missing: u64,
+    /// Repeated sequence numbers.
+    pub duplicates: u64,
+    /// Lower sequence numbers (late).
+    pub reordered: u64,
+    /// Restarts (a restarted plant).
+    pub restarts: u64,
+}
+
+/// rt-loop's sensor watchdog.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct WatchdogRecord {
+    /// The stale threshold, periods.
+    pub stale_after_periods: u32,
+    /// Transitions into the stale state.
+    pub stale_transitions: u64,
+    /// Transitions back to control.
+    pub recoveries: u64,
+    /// Time of the first stale transition, CLOCK_MONOTONIC ns (0: none).
+    pub first_stale_ns: u64,
+    /// Longest detection time, us.
+    pub max_detect_us: f64,
+    /// Longest stale spell that ended in a recovery, ms.
+    pub max_stale_ms: f64,
+    /// Sum of the stale spells that ended in a recovery, ms.
+    pub total_stale_ms: f64,
+    /// Safe-hold heartbeats sent.
+    pub heartbeats: u64,
+    /// Safe-hold answers to refused samples.
+    pub hold_answers: u64,
+}
+
+/// The plant as rt-loop saw it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlantHealth {
+    /// Plant losses.
+    pub losses: u64,
+    /// Plant reconnections.
+    pub returns: u64,
+}
+
+/// How rt-loop's loop ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EndReason {
+    /// The plant sent its end-of-run sample.
+    EndOfRun,
+    /// The plant left or died (and no new plant came, or `--exit-on-plant-loss`).
+    PlantGone,
+    /// SIGINT or SIGTERM.
+    Signal,
+}
+
+/// `rt-report.json`: rt-loop's account of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RtReport {
+    /// The grip policy run.
+    pub policy: GripPolicy,
+    /// Where the gain came from.
+    pub gain_source: String,
+    /// Samples answered with a control command.
+    pub cycles: u64,
+    /// Samples refused, all reasons.
+    pub rejected_samples: u64,
+    /// Steps the controller refused.
+    pub step_errors: u64,
+    /// Commands by grip status.
+    pub status: StatusCounts,
+    /// Commands by source of k.
+    pub k_source: KSourceCounts,
+    /// Commands whose k hit the force limit.
+    pub force_limited: u64,
+    /// Refused samples by reason.
+    pub rejected: RejectCounts,
+    /// Sequence tracking.
+    pub sequence: SequenceCounts,
+    /// The sensor watchdog.
+    pub watchdog: WatchdogRecord,
+    /// The plant's losses and returns.
+    pub plant: PlantHealth,
+    /// Commands the transport failed to send.
+    pub send_errors: u64,
+    /// The event log.
+    pub events: Vec<EventRecord>,
+    /// Events recorded in all.
+    pub events_total: u64,
+    /// Peak resident memory, kB.
+    pub peak_rss_kb: Option<u64>,
+    /// Controller step compute time, ns.
+    pub compute_ns: Quantiles,
+    /// Sample received to command sent, ns.
+    pub turnaround_ns: Quantiles,
+    /// Why the loop ended.
+    pub end: EndReason,
+    /// What the OS granted.
+    pub rt: RtRecord,
+}
+
+/// The internal force over a run, N.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct KRange {
+    /// Smallest.
+    pub min: f64,
+    /// Largest.
+    pub max: f64,
+    /// At the end.
+    pub r#final: f64,
+}
+
+/// Both processes' OS grants.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RtPair {
+    /// plant-sim's.
+    pub plant: RtRecord,
+    /// rt-loop's.
+    pub controller: RtRecord,
+}
+
+/// The figures of one run of grasp-demo.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunFigures {
+    /// Control periods.
+    pub cycles: u64,
+    /// First time after which x and y stay within 2% of their step; `None`: never.
+    pub settling_time_s: Option<f64>,
+    /// Largest commanded friction angle, degrees.
+    pub max_friction_angle_deg: f64,
+    /// Periods in which a finger would pull.
+    pub pulling_periods: u64,
+    /// Friction angles at the end, degrees.
+    pub final_friction_angles_deg: [f64; 2],
+    /// The internal force.
+    pub k_n: KRange,
+    /// The state at the end.
+    pub final_state: [f64; 6],
+    /// Slip events.
+    pub slip_events: u64,
+    /// Contact losses.
+    pub contact_losses: u64,
+    /// Late commands (real time).
+    pub late_commands: u64,
+    /// Latency measured by the plant, us.
+    pub latency_us: Quantiles,
+    /// rt-loop's compute time, ns.
+    pub compute_ns: Quantiles,
+    /// Timing mode.
+    pub mode: TimingMode,
+    /// Wait mode.
+    pub wait: WaitMode,
+    /// Grip policy.
+    pub policy: GripPolicy,
+    /// OS grants.
+    pub rt: RtPair,
+    /// The run's trajectory file.
+    pub trajectory: PathBuf,
+}
+
+/// Which controller closed the loop.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// rt-loop on the host, f64.
+    #[default]
+    Host,
+}
+
+/// `summary.json`: grasp-demo's figures of a scenario, with and without contact optimization.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Which controller ran.
+    pub controller: ControllerKind,
+    /// The gains file the runs used.
+    pub gains: PathBuf,
+    /// The run with the scenario's grip policy.
+    pub optimized: RunFigures,
+    /// The run with LQR alone.
+    pub unoptimized: RunFigures,
+    /// The figure files written.
+    pub figures: Vec<PathBuf>,
+}

@@ -1,0 +1,11 @@
+//! What a real-time process of this project needs from Linux, apart from its link:
+//!
+//! * [`setup`]: memory locking, CPU pinning, SCHED_FIFO, the monotonic clock, absolute-deadline
+//!   sleeps and the termination flag for SIGINT, SIGTERM and SIGHUP.
+//! * [`event_log`]: a bounded record of a loop's events, written from inside the loop without
+//!   allocating and read after it.
+
+pub mod event_log;
+pub mod setup;
+
+pub use setup::*;
