@@ -30,10 +30,12 @@ impl FaultsSection {
         self.inject
             .iter()
             .enumerate()
-            .map(|(i, t)| FaultSpec::parse(t).map_err(|r| ScenarioError::Field {
+            .map(|(i, t)| {
+                FaultSpec::parse(t).map_err(|r| ScenarioError::Field {
                     field: format!("faults.inject[{i}]"),
                     reason: r,
-                }))
+                })
+            })
             .collect()
     }
 }
@@ -267,4 +269,3 @@ impl std::fmt::Display for FaultSpec {
         Ok(())
     }
 }
-

@@ -255,3 +255,174 @@ pub fn resolve(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+    use super::*;
+    use grasp_core::gains::PAPER_TABLE;
+
+    fn paper_text() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/paper.toml"
+        ))
+        .unwrap()
+    }
+
+    fn paper() -> Scenario {
+        Scenario::parse(&paper_text()).unwrap()
+    }
+
+    fn with(from: &str, to: &str) -> Scenario {
+        let t = paper_text();
+        assert!(t.contains(from), "{from}");
+        Scenario::parse(&t.replacen(from, to, 1)).unwrap()
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("grasp-config-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d.join("g.json")
+    }
+
+    fn file_for(s: &Scenario, gain: [[f64; 6]; 4]) -> GainsFile {
+        GainsFile {
+            format: GAINS_FORMAT,
+            scenario: s.name.clone(),
+            design_digest: digest_hex(s.design_digest()),
+            design: s.lqr.design,
+            rate_hz: s.control.rate_hz,
+            gain,
+            poles: vec![[-1.0, 0.0]],
+            residual: 1e-15,
+        }
+    }
+
+    #[test]
+    fn the_digest_changes_with_what_the_gain_is_designed_from_and_only_with_that() {
+        let base = paper().design_digest();
+        for (from, to) in [
+            ("mass_kg = 0.05", "mass_kg = 0.051"),
+            ("inertia_kg_m2 = 1.3202e-3", "inertia_kg_m2 = 1.3e-3"),
+            ("[15.0, 12.0, 0.3881]", "[15.0, 12.5, 0.3881]"),
+            ("[0.05, 0.07]", "[0.05, 0.071]"),
+            (
+                "[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+                "[2.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            ),
+            ("[1.0, 0.0, 0.0, 0.0]", "[3.0, 0.0, 0.0, 0.0]"),
+            ("design = \"continuous\"", "design = \"discrete\""),
+        ] {
+            assert_ne!(with(from, to).design_digest(), base, "{from} -> {to}");
+        }
+        for (from, to) in [
+            (
+                "normal = [0.5, -0.8660254037844386]",
+                "normal = [0.6, -0.8]",
+            ),
+            ("mu = 1.3", "mu = 1.0"),
+            ("0.3345, 0.0, 0.4456", "0.3, 0.0, 0.4"),
+            ("rest_pose = [0.0, 0.0, 0.0]", "rest_pose = [0.1, 0.0, 0.0]"),
+            ("policy = \"min-max\"", "policy = \"least-squeeze\""),
+            ("duration_s = 3.0", "duration_s = 1.0"),
+            ("rate_hz = 1000.0", "rate_hz = 500.0"),
+        ] {
+            assert_eq!(with(from, to).design_digest(), base, "{from} -> {to}");
+        }
+        // A discrete design depends on the rate.
+        let d = with("design = \"continuous\"", "design = \"discrete\"");
+        let t = paper_text()
+            .replace("design = \"continuous\"", "design = \"discrete\"")
+            .replace("rate_hz = 1000.0", "rate_hz = 500.0");
+        assert_ne!(
+            Scenario::parse(&t).unwrap().design_digest(),
+            d.design_digest()
+        );
+    }
+
+    #[test]
+    fn the_compiled_in_paper_table_is_found_by_name_and_digest() {
+        let s = paper();
+        let (gain, src) =
+            resolve(&s, Path::new("scenarios/paper.toml"), None, &[PAPER_TABLE]).unwrap();
+        assert_eq!(gain, PAPER_TABLE.spec.gain);
+        assert_eq!(src, GainSource::Compiled("paper"));
+    }
+
+    #[test]
+    fn a_compiled_in_table_designed_from_other_values_is_stale() {
+        let s = with("mass_kg = 0.05", "mass_kg = 0.06");
+        let e = resolve(&s, Path::new("p.toml"), None, &[PAPER_TABLE]).unwrap_err();
+        assert!(matches!(e, GainsError::Stale { .. }), "{e}");
+        let m = e.to_string();
+        assert!(m.contains("compiled-in table 'paper' is stale"), "{m}");
+        assert!(
+            m.contains("grasp-design gains p.toml --out p.gains.json"),
+            "{m}"
+        );
+        assert!(!m.contains('\n'));
+    }
+
+    #[test]
+    fn no_table_of_the_scenario_name_is_missing() {
+        let s = Scenario::parse(&paper_text().replacen("name = \"paper\"", "name = \"other\"", 1))
+            .unwrap();
+        let e = resolve(&s, Path::new("dir/other.toml"), None, &[PAPER_TABLE]).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "no gain table for scenario 'other': run `grasp-design gains dir/other.toml --out \
+             other.gains.json` and pass the file with --gains"
+        );
+    }
+
+    #[test]
+    fn a_gains_file_is_used_when_its_digest_matches_and_refused_when_stale() {
+        let s = paper();
+        let p = scratch("file");
+        let mut gain = PAPER_TABLE.spec.gain;
+        gain[0][0] += 1.0; // not the compiled-in one: the file is what is used
+        std::fs::write(&p, serde_json::to_string(&file_for(&s, gain)).unwrap()).unwrap();
+        let (g, src) = resolve(&s, Path::new("s.toml"), Some(&p), &[PAPER_TABLE]).unwrap();
+        assert_eq!((g, src), (gain, GainSource::File(p.clone())));
+        let heavier = with("mass_kg = 0.05", "mass_kg = 0.06");
+        let e = resolve(&heavier, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        assert!(matches!(e, GainsError::Stale { .. }), "{e}");
+        assert!(
+            e.to_string().contains(&format!("--out {}", p.display())),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_bad_gains_file_is_refused_by_what_is_wrong() {
+        let s = paper();
+        let p = scratch("bad");
+        let missing = p.with_file_name("absent.json");
+        let e = resolve(&s, Path::new("s.toml"), Some(&missing), &[]).unwrap_err();
+        assert!(matches!(e, GainsError::Io { .. }), "{e}");
+        std::fs::write(&p, "{not json").unwrap();
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        assert!(matches!(e, GainsError::Malformed { .. }), "{e}");
+        let mut f = file_for(&s, PAPER_TABLE.spec.gain);
+        f.format = 2;
+        std::fs::write(&p, serde_json::to_string(&f).unwrap()).unwrap();
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        assert!(e.to_string().contains("format 2"), "{e}");
+        // JSON has no NaN; a number beyond f64 is refused by the parser.
+        let text = serde_json::to_string(&file_for(&s, PAPER_TABLE.spec.gain))
+            .unwrap()
+            .replacen("\"gain\":[[", "\"gain\":[[1e999,", 1);
+        std::fs::write(&p, text).unwrap();
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        assert!(matches!(e, GainsError::Malformed { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_compiled_in_table_with_a_non_finite_gain_is_refused() {
+        let mut t = PAPER_TABLE;
+        t.spec.gain[2][3] = f64::NAN;
+        let e = resolve(&paper(), Path::new("s.toml"), None, &[t]).unwrap_err();
+        assert!(matches!(e, GainsError::NonFinite { .. }), "{e}");
+    }
+}

@@ -158,7 +158,9 @@ pub enum TimeoutAction {
 }
 
 /// How the plant keeps time.
-#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq, clap::ValueEnum)]
+#[derive(
+    Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq, clap::ValueEnum,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum TimingMode {
     /// One period per command, stepped on the controller's answer: reproducible bit for bit.
@@ -445,7 +447,10 @@ impl Scenario {
             positive("plant.actuator_limit_n", l)?;
         }
         if p.command_timeout_periods == 0 || p.command_timeout_periods > 100_000 {
-            return Err(field("plant.command_timeout_periods", "must be 1 to 100000"));
+            return Err(field(
+                "plant.command_timeout_periods",
+                "must be 1 to 100000",
+            ));
         }
         let w = &self.watchdog;
         if w.stale_after_periods == 0 || w.stale_after_periods > 100_000 {

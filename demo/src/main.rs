@@ -6,10 +6,12 @@ use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use clap::{Parser, ValueEnum};
-use grasp_demo::{plot, trajectory};
 use grasp_config::{Scenario, TimingMode};
+use grasp_demo::{plot, trajectory};
 use grasp_ipc::WaitMode;
-use serde_json::{json, Value};
+use grasp_records::{
+    ControllerKind, KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow,
+};
 
 /// Runs SCENARIO end to end: starts the controller (rt-loop) and the plant (plant-sim) as two
 /// processes over iceoryx2, once with the scenario's grip policy ("optimized") and once with no
@@ -53,9 +55,9 @@ fn arg_name<T: ValueEnum>(v: &T) -> String {
 
 struct Run {
     dir: PathBuf,
-    plant: Value,
-    controller: Value,
-    records: Vec<trajectory::Record>,
+    plant: PlantSummary,
+    controller: RtReport,
+    records: Vec<TrajectoryRow>,
 }
 
 /// Waits for both processes; when one fails, the other is stopped (SIGTERM, then SIGKILL).
@@ -209,13 +211,12 @@ fn run_once(
             ))
         }
     }
-    let read_json = |p: PathBuf| -> Result<Value, String> {
-        let t = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-        serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
-    };
-    let plant = read_json(dir.join("plant-summary.json"))?;
-    let controller = read_json(dir.join("rt-report.json"))?;
-    let records = trajectory::read(&dir.join("trajectory.csv")).map_err(|e| e.to_string())?;
+    let plant: PlantSummary =
+        grasp_records::read_json(&dir.join("plant-summary.json")).map_err(|e| e.to_string())?;
+    let controller: RtReport =
+        grasp_records::read_json(&dir.join("rt-report.json")).map_err(|e| e.to_string())?;
+    let records =
+        grasp_records::read_trajectory(&dir.join("trajectory.csv")).map_err(|e| e.to_string())?;
     Ok(Run {
         dir,
         plant,
@@ -224,33 +225,96 @@ fn run_once(
     })
 }
 
-fn figures(s: &Scenario, r: &Run) -> Value {
+fn figures(s: &Scenario, r: &Run) -> RunFigures {
     let rows = &r.records;
-    let k_min = rows.iter().map(|x| x.row.k_n).fold(f64::INFINITY, f64::min);
-    let k_max = rows
-        .iter()
-        .map(|x| x.row.k_n)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let last = rows.last().map(|x| x.row).unwrap_or_default();
-    json!({
-        "cycles": r.plant["cycles"],
-        "settling_time_s": trajectory::settling_time_s(rows, s.run.initial_state, s.run.target),
-        "max_friction_angle_deg": trajectory::max_friction_angle_deg(rows),
-        "pulling_periods": trajectory::pulling_periods(rows),
-        "final_friction_angles_deg": last.theta_deg,
-        "k_n": {"min": k_min, "max": k_max, "final": last.k_n},
-        "final_state": last.state,
-        "slip_events": r.plant["slip_events"],
-        "contact_losses": r.plant["contact_losses"],
-        "late_commands": r.plant["late_commands"],
-        "latency_us": r.plant["latency_us"],
-        "compute_ns": r.controller["compute_ns"],
-        "mode": r.plant["mode"],
-        "wait": r.plant["wait"],
-        "policy": r.controller["policy"],
-        "rt": {"plant": r.plant["rt"], "controller": r.controller["rt"]},
-        "trajectory": r.dir.join("trajectory.csv").display().to_string(),
-    })
+    let k = rows.iter().map(|x| x.k_n);
+    let last = rows.last().copied().unwrap_or_default();
+    RunFigures {
+        cycles: r.plant.cycles,
+        settling_time_s: trajectory::settling_time_s(rows, s.run.initial_state, s.run.target),
+        max_friction_angle_deg: trajectory::max_friction_angle_deg(rows),
+        pulling_periods: trajectory::pulling_periods(rows),
+        final_friction_angles_deg: last.theta_deg(),
+        k_n: KRange {
+            min: k.clone().fold(f64::INFINITY, f64::min),
+            max: k.fold(f64::NEG_INFINITY, f64::max),
+            r#final: last.k_n,
+        },
+        final_state: last.state(),
+        slip_events: r.plant.slip_events,
+        contact_losses: r.plant.contact_losses,
+        late_commands: r.plant.late_commands,
+        latency_us: r.plant.latency_us,
+        compute_ns: r.controller.compute_ns,
+        mode: r.plant.mode,
+        wait: r.plant.wait,
+        policy: r.controller.policy,
+        rt: RtPair {
+            plant: r.plant.rt.clone(),
+            controller: r.controller.rt.clone(),
+        },
+        trajectory: r.dir.join("trajectory.csv"),
+    }
+}
+
+/// The printed table: the figures of both runs, with the digits that carry meaning.
+fn table(sum: &Summary) -> String {
+    use std::fmt::Write as _;
+    let (o, u) = (&sum.optimized, &sum.unoptimized);
+    let settle = |f: &RunFigures| {
+        f.settling_time_s
+            .map_or("never".into(), |t| format!("{t:.3}"))
+    };
+    let deg = |v: f64| format!("{v:.2}");
+    let pair = |a: [f64; 2]| format!("{:.2} / {:.2}", a[0], a[1]);
+    let rows: [(&str, String, String); 9] = [
+        ("settling time, s", settle(o), settle(u)),
+        (
+            "max friction angle, deg",
+            deg(o.max_friction_angle_deg),
+            deg(u.max_friction_angle_deg),
+        ),
+        (
+            "final angles, deg",
+            pair(o.final_friction_angles_deg),
+            pair(u.final_friction_angles_deg),
+        ),
+        (
+            "k final (min), N",
+            format!("{:.3} ({:.3})", o.k_n.r#final, o.k_n.min),
+            format!("{:.3} ({:.3})", u.k_n.r#final, u.k_n.min),
+        ),
+        (
+            "periods pulling",
+            o.pulling_periods.to_string(),
+            u.pulling_periods.to_string(),
+        ),
+        (
+            "slip events",
+            o.slip_events.to_string(),
+            u.slip_events.to_string(),
+        ),
+        (
+            "contact losses",
+            o.contact_losses.to_string(),
+            u.contact_losses.to_string(),
+        ),
+        (
+            "late commands",
+            o.late_commands.to_string(),
+            u.late_commands.to_string(),
+        ),
+        (
+            "latency p50 / p99, us",
+            format!("{:.2} / {:.2}", o.latency_us.p50, o.latency_us.p99),
+            format!("{:.2} / {:.2}", u.latency_us.p50, u.latency_us.p99),
+        ),
+    ];
+    let mut t = format!("\n{:<26} {:>18} {:>18}\n", "", "optimized", "LQR alone");
+    for (name, a, b) in rows {
+        let _ = writeln!(t, "{name:<26} {a:>18} {b:>18}");
+    }
+    t
 }
 
 fn main() -> ExitCode {
@@ -286,24 +350,27 @@ fn main() -> ExitCode {
             return ExitCode::from(3);
         }
     };
-    let mut summary = figures(&s, &opt);
-    summary["scenario"] = json!(s.name);
-    summary["unoptimized"] = figures(&s, &unopt);
+    let mut summary = Summary {
+        scenario: s.name.clone(),
+        controller: ControllerKind::Host,
+        gains: a.out.join("gains.json"),
+        optimized: figures(&s, &opt),
+        unoptimized: figures(&s, &unopt),
+        figures: Vec::new(),
+    };
     let top = a.out.join("trajectory.csv");
     if let Err(e) = std::fs::copy(opt.dir.join("trajectory.csv"), &top) {
         eprintln!("grasp-demo: error: {}: {e}", top.display());
         return ExitCode::from(1);
     }
     if !a.no_plots {
-        let o: Vec<plot::TrajRow> = opt.records.iter().map(|r| r.row).collect();
-        let u: Vec<plot::TrajRow> = unopt.records.iter().map(|r| r.row).collect();
-        match plot::write_figures(&a.out, &o, &u, &format!("scenario '{}'", s.name)) {
-            Ok(files) => {
-                summary["figures"] = json!(files
-                    .iter()
-                    .map(|p| p.display().to_string())
-                    .collect::<Vec<_>>())
-            }
+        match plot::write_figures(
+            &a.out,
+            &opt.records,
+            &unopt.records,
+            &format!("scenario '{}'", s.name),
+        ) {
+            Ok(files) => summary.figures = files,
             Err(e) => {
                 eprintln!("grasp-demo: error: figures: {e}");
                 return ExitCode::from(1);
@@ -311,31 +378,11 @@ fn main() -> ExitCode {
         }
     }
     let path = a.out.join("summary.json");
-    if let Err(e) = std::fs::write(&path, format!("{summary:#}\n")) {
-        eprintln!("grasp-demo: error: {}: {e}", path.display());
+    if let Err(e) = grasp_records::write_json(&path, &summary) {
+        eprintln!("grasp-demo: error: {e}");
         return ExitCode::from(1);
     }
-    let f = |v: &Value, k: &str| v[k].to_string();
-    eprintln!("\n{:<28} {:>14} {:>14}", "", "optimized", "LQR alone");
-    for (name, key) in [
-        ("settling time, s", "settling_time_s"),
-        ("max friction angle, deg", "max_friction_angle_deg"),
-        ("periods pulling", "pulling_periods"),
-        ("slip events", "slip_events"),
-        ("contact losses", "contact_losses"),
-        ("late commands", "late_commands"),
-    ] {
-        eprintln!(
-            "{name:<28} {:>14} {:>14}",
-            f(&summary, key),
-            f(&summary["unoptimized"], key)
-        );
-    }
-    eprintln!(
-        "latency p50/p99 us: {} / {}; written to {}",
-        summary["latency_us"]["p50"],
-        summary["latency_us"]["p99"],
-        path.display()
-    );
+    eprint!("{}", table(&summary));
+    eprintln!("written to {}", path.display());
     ExitCode::SUCCESS
 }

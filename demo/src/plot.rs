@@ -19,6 +19,7 @@
 //! environment variable [`FONT_ENV`]. No system library (fontconfig, freetype) is needed. A
 //! missing font file is [`PlotError::FontMissing`].
 
+use grasp_records::TrajectoryRow;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -40,30 +41,6 @@ pub const FIGURE_SIZE: (u32, u32) = (1000, 700);
 /// The family name under which the font is registered with plotters; plotters' own defaults
 /// (legend, mesh labels) use it too.
 const FAMILY: &str = "sans-serif";
-
-/// One sample of a closed-loop run, as the main job records it each control period.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct TrajRow {
-    /// Time, s.
-    pub t_s: f64,
-    /// Object state `[x (m), vx (m/s), y (m), vy (m/s), phi (rad), omega (rad/s)]`.
-    pub state: [f64; 6],
-    /// Total fingertip command `[f1x, f1y, f2x, f2y]`, base frame, N (with internal force).
-    pub forces_n: [f64; 4],
-    /// The command without internal force (equilibrating part), same layout, N.
-    pub equilibrating_n: [f64; 4],
-    /// Internal-force scalar k, N: `P1 = Fe1 + k u12`, `P2 = Fe2 - k u12`; negative squeezes.
-    pub k_n: f64,
-    /// Friction angles `[theta1, theta2]` of the equilibrating forces (before optimization),
-    /// degrees; NaN where a force is zero.
-    pub theta_before_deg: [f64; 2],
-    /// Friction angles of the total command, degrees; NaN where a force is zero.
-    pub theta_deg: [f64; 2],
-    /// Whether each contact was touching during the period.
-    pub touching: [bool; 2],
-    /// Whether each contact slipped during the period.
-    pub slipping: [bool; 2],
-}
 
 /// Errors of [`write_figures`].
 #[derive(Debug)]
@@ -182,8 +159,8 @@ pub fn use_font_file(path: &Path) -> Result<(), PlotError> {
 /// drawing/writing failure.
 pub fn write_figures(
     dir: &Path,
-    optimized: &[TrajRow],
-    unoptimized: &[TrajRow],
+    optimized: &[TrajectoryRow],
+    unoptimized: &[TrajectoryRow],
     title: &str,
 ) -> Result<Vec<PathBuf>, PlotError> {
     write_figures_with_font(dir, optimized, unoptimized, title, &font_path())
@@ -195,8 +172,8 @@ pub fn write_figures(
 /// As [`write_figures`].
 pub fn write_figures_with_font(
     dir: &Path,
-    optimized: &[TrajRow],
-    unoptimized: &[TrajRow],
+    optimized: &[TrajectoryRow],
+    unoptimized: &[TrajectoryRow],
     title: &str,
     font: &Path,
 ) -> Result<Vec<PathBuf>, PlotError> {
@@ -325,8 +302,8 @@ fn panel(caption: &str, y_label: &str) -> Panel {
     }
 }
 
-fn series<F: Fn(&TrajRow) -> f64>(
-    rows: &[TrajRow],
+fn series<F: Fn(&TrajectoryRow) -> f64>(
+    rows: &[TrajectoryRow],
     label: &str,
     color: RGBColor,
     pattern: Pattern,
@@ -341,7 +318,7 @@ fn series<F: Fn(&TrajRow) -> f64>(
     }
 }
 
-fn time_range(a: &[TrajRow], b: &[TrajRow]) -> Range<f64> {
+fn time_range(a: &[TrajectoryRow], b: &[TrajectoryRow]) -> Range<f64> {
     let (lo, hi) = a
         .iter()
         .chain(b.iter())
@@ -360,7 +337,10 @@ fn time_range(a: &[TrajRow], b: &[TrajRow]) -> Range<f64> {
 }
 
 /// Intervals of time in which `lost(row)` holds; a row covers the time up to the next row.
-fn lost_intervals<F: Fn(&TrajRow) -> bool>(rows: &[TrajRow], lost: F) -> Vec<(f64, f64)> {
+fn lost_intervals<F: Fn(&TrajectoryRow) -> bool>(
+    rows: &[TrajectoryRow],
+    lost: F,
+) -> Vec<(f64, f64)> {
     let mut out: Vec<(f64, f64)> = Vec::new();
     for (i, row) in rows.iter().enumerate() {
         if !lost(row) || !row.t_s.is_finite() {
@@ -393,8 +373,8 @@ const FORCE_PATTERNS: [Pattern; 4] = [
     Pattern::Dashed,
 ];
 
-fn force_panel<F: Fn(&TrajRow, usize) -> f64>(
-    rows: &[TrajRow],
+fn force_panel<F: Fn(&TrajectoryRow, usize) -> f64>(
+    rows: &[TrajectoryRow],
     caption: &str,
     y_label: &str,
     value: F,
@@ -419,7 +399,7 @@ fn force_panel<F: Fn(&TrajRow, usize) -> f64>(
     p
 }
 
-fn fig5_states(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
+fn fig5_states(opt: &[TrajectoryRow], unopt: &[TrajectoryRow], title: &str) -> Figure {
     let mut top = panel("positions", "position [m], angle [rad]");
     let mut bottom = panel("velocities", "velocity [m/s], rate [rad/s]");
     let pos = [
@@ -435,7 +415,7 @@ fn fig5_states(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
     for (p, list) in [(&mut top, pos), (&mut bottom, vel)] {
         for (j, label, color) in list {
             p.series
-                .push(series(opt, label, color, Pattern::Solid, |r| r.state[j]));
+                .push(series(opt, label, color, Pattern::Solid, |r| r.state()[j]));
         }
         if !unopt.is_empty() {
             for (j, label, color) in list {
@@ -445,7 +425,7 @@ fn fig5_states(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
                     &format!("{name}, LQR alone"),
                     color,
                     Pattern::Dashed,
-                    |r| r.state[j],
+                    |r| r.state()[j],
                 );
                 s.width = 1;
                 p.series.push(s);
@@ -461,7 +441,7 @@ fn fig5_states(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
     }
 }
 
-fn fig6_equilibrating(opt: &[TrajRow], title: &str) -> Figure {
+fn fig6_equilibrating(opt: &[TrajectoryRow], title: &str) -> Figure {
     Figure {
         stem: "fig6_equilibrating_forces",
         title: format!("{title} · Fig. 6: fingertip forces without internal force"),
@@ -469,12 +449,12 @@ fn fig6_equilibrating(opt: &[TrajRow], title: &str) -> Figure {
             opt,
             "equilibrating part of the command (base frame)",
             "fingertip force [N]",
-            |r, i| r.equilibrating_n[i],
+            |r, i| r.equilibrating_n()[i],
         )],
     }
 }
 
-fn fig7_total(opt: &[TrajRow], title: &str) -> Figure {
+fn fig7_total(opt: &[TrajectoryRow], title: &str) -> Figure {
     Figure {
         stem: "fig7_total_forces",
         title: format!("{title} · Fig. 7: total fingertip forces with internal force"),
@@ -482,12 +462,12 @@ fn fig7_total(opt: &[TrajRow], title: &str) -> Figure {
             opt,
             "commanded fingertip forces (base frame)",
             "fingertip force [N]",
-            |r, i| r.forces_n[i],
+            |r, i| r.forces_n()[i],
         )],
     }
 }
 
-fn fig8_internal(opt: &[TrajRow], title: &str) -> Figure {
+fn fig8_internal(opt: &[TrajectoryRow], title: &str) -> Figure {
     Figure {
         stem: "fig8_internal_force",
         title: format!("{title} · Fig. 8: internal force"),
@@ -495,15 +475,15 @@ fn fig8_internal(opt: &[TrajRow], title: &str) -> Figure {
             opt,
             "internal force: command minus equilibrating part (±k u12)",
             "internal force [N]",
-            |r, i| r.forces_n[i] - r.equilibrating_n[i],
+            |r, i| r.forces_n()[i] - r.equilibrating_n()[i],
         )],
     }
 }
 
 /// Reads friction angle `i` of a row.
-type AngleOf = fn(&TrajRow, usize) -> f64;
+type AngleOf = fn(&TrajectoryRow, usize) -> f64;
 
-fn fig9_angles(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
+fn fig9_angles(opt: &[TrajectoryRow], unopt: &[TrajectoryRow], title: &str) -> Figure {
     let mut p = panel(
         "friction angle between fingertip force and inward normal",
         "friction angle [deg]",
@@ -511,9 +491,9 @@ fn fig9_angles(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
     p.y_range = Some(0.0..180.0);
     p.headroom = 0.0;
     let before_of: AngleOf = if unopt.is_empty() {
-        |r, i| r.theta_before_deg[i]
+        |r, i| r.theta_before_deg()[i]
     } else {
-        |r, i| r.theta_deg[i]
+        |r, i| r.theta_deg()[i]
     };
     let (before_rows, before_note) = if unopt.is_empty() {
         (opt, "before optimization")
@@ -536,7 +516,7 @@ fn fig9_angles(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
             &format!("θ{}, with contact optimization", i + 1),
             color,
             Pattern::Solid,
-            |r| r.theta_deg[i],
+            |r| r.theta_deg()[i],
         );
         // θ1 wider, so that equal angles still show both lines.
         s.width = if i == 0 { 4 } else { 2 };
@@ -555,14 +535,14 @@ fn fig9_angles(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
                 label: format!("contact {} lost, LQR alone", i + 1),
                 color,
                 opacity: 0.15,
-                intervals: lost_intervals(unopt, |r| !r.touching[i]),
+                intervals: lost_intervals(unopt, |r| !r.touching()[i]),
             });
         }
         p.bands.push(Bands {
             label: format!("contact {} lost, optimized", i + 1),
             color: opt_color,
             opacity: 0.3,
-            intervals: lost_intervals(opt, |r| !r.touching[i]),
+            intervals: lost_intervals(opt, |r| !r.touching()[i]),
         });
     }
     Figure {
@@ -572,7 +552,7 @@ fn fig9_angles(opt: &[TrajRow], unopt: &[TrajRow], title: &str) -> Figure {
     }
 }
 
-fn fig10_k(opt: &[TrajRow], title: &str) -> Figure {
+fn fig10_k(opt: &[TrajectoryRow], title: &str) -> Figure {
     let mut p = panel(
         "internal-force scalar (P1 = Fe1 + k u12, P2 = Fe2 − k u12; k < 0 squeezes)",
         "k [N]",

@@ -2,7 +2,8 @@
 //! a missing font is a typed error naming the path.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use grasp_demo::plot::{write_figures, write_figures_with_font, PlotError, TrajRow};
+use grasp_demo::plot::{write_figures, write_figures_with_font, PlotError};
+use grasp_records::TrajectoryRow;
 use std::path::{Path, PathBuf};
 
 const STEMS: [&str; 6] = [
@@ -22,7 +23,7 @@ fn approach(target: f64, t: f64) -> f64 {
 
 /// A run shaped like the paper's: the object is driven from the rest pose to
 /// (0.3345, 0.4456, 0) in about 2 s.
-fn synthetic(optimized: bool) -> Vec<TrajRow> {
+fn synthetic(optimized: bool) -> Vec<TrajectoryRow> {
     let dt = 0.005;
     (0..600)
         .map(|i| {
@@ -61,16 +62,32 @@ fn synthetic(optimized: bool) -> Vec<TrajRow> {
                 after = [f64::NAN, f64::NAN]; // a zero force: angle undefined
             }
             let theta = if optimized { after } else { before };
-            TrajRow {
+            let f = if optimized { forces } else { eq };
+            TrajectoryRow {
                 t_s: t,
-                state: [x, vx, y, vy, phi, omega],
-                forces_n: if optimized { forces } else { eq },
-                equilibrating_n: eq,
+                x_m: x,
+                vx_m_s: vx,
+                y_m: y,
+                vy_m_s: vy,
+                phi_rad: phi,
+                omega_rad_s: omega,
+                f1x_n: f[0],
+                f1y_n: f[1],
+                f2x_n: f[2],
+                f2y_n: f[3],
+                fe1x_n: eq[0],
+                fe1y_n: eq[1],
+                fe2x_n: eq[2],
+                fe2y_n: eq[3],
                 k_n: k,
-                theta_before_deg: before,
-                theta_deg: theta,
-                touching: [theta[0].is_nan() || theta[0] < 90.0, theta[1] < 90.0],
-                slipping: [theta[0] > 30.0 && theta[0] < 90.0, false],
+                theta1_before_deg: before[0],
+                theta2_before_deg: before[1],
+                theta1_deg: theta[0],
+                theta2_deg: theta[1],
+                touching1: theta[0].is_nan() || theta[0] < 90.0,
+                touching2: theta[1] < 90.0,
+                slipping1: theta[0] > 30.0 && theta[0] < 90.0,
+                ..TrajectoryRow::default()
             }
         })
         .collect()

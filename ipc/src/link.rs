@@ -134,7 +134,9 @@ const PEER_POLL_SLICE: Duration = Duration::from_millis(5);
 const PEER_CHECK_SPINS: u32 = 64;
 
 /// Messages that travel over a link (implemented by [`SensorSample`] and [`CommandSample`]).
-pub(crate) trait Message: Copy + fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static {
+pub(crate) trait Message:
+    Copy + fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static
+{
     /// Checks the header and the content.
     fn validate(&self) -> Result<(), DecodeError>;
     /// The header, for stamping the outgoing version.

@@ -5,10 +5,10 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
+use grasp_config::TimingMode;
 use grasp_config::{FaultSpec, Scenario};
 use grasp_ipc::WaitMode;
 use grasp_rt as rt;
-use grasp_config::TimingMode;
 use plant_sim::run::{self, RunConfig, RunError};
 
 /// Simulates the grasped object for the controller process `rt-loop`: rigid-body dynamics with

@@ -58,19 +58,17 @@ use std::collections::VecDeque;
 
 use grasp_config::{FaultKind, FaultSpec, Scenario, TimeoutAction, TimingMode};
 use grasp_ipc::SAFE_HOLD_FLAG;
-use grasp_rt as rt;
 use grasp_ipc::{
-    cleanup_dead_nodes, CommandSample, DecodeError, LinkError, PlantLink, SensorSample,
-    WaitMode, CONTACT1_SLIPPING, CONTACT1_TOUCHING, CONTACT2_SLIPPING, CONTACT2_TOUCHING,
-    END_OF_RUN,
+    cleanup_dead_nodes, CommandSample, DecodeError, LinkError, PlantLink, SensorSample, WaitMode,
+    CONTACT1_SLIPPING, CONTACT1_TOUCHING, CONTACT2_SLIPPING, CONTACT2_TOUCHING, END_OF_RUN,
 };
+use grasp_rt as rt;
 use hdrhistogram::Histogram;
 
 use crate::dynamics::{Plant, PlantParams};
 use crate::faults::Injector;
 use crate::health::{peak_rss_kb, Event, EventKind, EventLog};
 use crate::sensor::{Rng, SensorModel};
-
 
 /// How a run is set up.
 #[derive(Clone, Debug)]
@@ -556,20 +554,22 @@ impl Peer {
             }
             let got = match self.mode {
                 TimingMode::Lockstep => link.recv_timeout((until - now).min(LOCKSTEP_SLICE)),
-                TimingMode::Realtime if link.wait_mode() == WaitMode::Event => match link.try_recv() {
-                    // Its ports left the services: gone cleanly (a dead peer keeps them until
-                    // it is cleaned up). Two atomic loads.
-                    Ok(None) if !link.peer_connected() => Err(LinkError::PeerGone),
-                    Ok(None) => {
-                        if sent.elapsed() < POLL_SPIN {
-                            std::hint::spin_loop();
-                        } else {
-                            std::thread::sleep((until - now).min(POLL_SLEEP));
+                TimingMode::Realtime if link.wait_mode() == WaitMode::Event => {
+                    match link.try_recv() {
+                        // Its ports left the services: gone cleanly (a dead peer keeps them until
+                        // it is cleaned up). Two atomic loads.
+                        Ok(None) if !link.peer_connected() => Err(LinkError::PeerGone),
+                        Ok(None) => {
+                            if sent.elapsed() < POLL_SPIN {
+                                std::hint::spin_loop();
+                            } else {
+                                std::thread::sleep((until - now).min(POLL_SLEEP));
+                            }
+                            continue;
                         }
-                        continue;
+                        other => other,
                     }
-                    other => other,
-                },
+                }
                 TimingMode::Realtime => link.recv_timeout(until - now),
             };
             match got {
@@ -931,11 +931,7 @@ pub fn write_trajectory(path: &Path, rows: &[Row]) -> Result<(), RunError> {
         for v in c.theta_before_rad.iter().chain(&c.theta_rad) {
             let _ = write!(s, ",{}", v.to_degrees());
         }
-        let _ = write!(
-            s,
-            ",{},{},{}",
-            c.grip_status, c.k_source, c.force_limited
-        );
+        let _ = write!(s, ",{},{},{}", c.grip_status, c.k_source, c.force_limited);
         for b in r.touching.iter().chain(&r.slipping) {
             let _ = write!(s, ",{}", u8::from(*b));
         }

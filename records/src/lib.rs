@@ -32,7 +32,9 @@ mod bit {
         match u8::deserialize(d)? {
             0 => Ok(false),
             1 => Ok(true),
-            n => Err(serde::de::Error::custom(format!("expected 0 or 1, found {n}"))),
+            n => Err(serde::de::Error::custom(format!(
+                "expected 0 or 1, found {n}"
+            ))),
         }
     }
 }

@@ -5,11 +5,11 @@ use std::time::{Duration, Instant};
 
 use std::path::Path;
 
+use grasp_config::Scenario;
 use grasp_config::{GainSource, GainsError};
 use grasp_core::controller::{ConfigError, Controller, ControllerSpec};
 use grasp_core::gains;
 use grasp_core::policy::GripPolicy;
-use grasp_config::Scenario;
 use grasp_ipc::{cleanup_dead_nodes, ControllerLink, DecodeError, LinkError, WaitMode};
 use grasp_rt as rt;
 use hdrhistogram::Histogram;

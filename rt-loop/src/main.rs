@@ -5,8 +5,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use grasp_core::policy::GripPolicy;
 use grasp_config::Scenario;
+use grasp_core::policy::GripPolicy;
 use grasp_ipc::WaitMode;
 use grasp_rt as rt;
 use rt_loop::control::{self, LoopConfig, LoopError};
@@ -103,7 +103,8 @@ fn main() -> ExitCode {
         }
         supervisor.stale_after_periods = n;
     }
-    let (spec, gain_source) = match control::build_spec(&scenario, &a.scenario, a.gains.as_deref()) {
+    let (spec, gain_source) = match control::build_spec(&scenario, &a.scenario, a.gains.as_deref())
+    {
         Ok(s) => s,
         Err(e) => return fail(2, e),
     };

@@ -47,11 +47,11 @@
 //! carries [`SAFE_HOLD_FLAG`] in `flags`, its friction angles and grip status are those of the
 //! hold forces at the last measured angle, and `compute_ns` is 0.
 
+use grasp_config::Scenario;
 use grasp_core::controller::{ControlOutput, Controller};
 use grasp_core::friction::angle_of;
 use grasp_core::policy::{GripStatus, KSource};
 use grasp_core::real::rotate;
-use grasp_config::Scenario;
 use grasp_ipc::SAFE_HOLD_FLAG;
 use grasp_ipc::{CommandSample, DecodeError, SensorSample};
 

@@ -4,16 +4,27 @@
 use std::process::Command;
 use std::time::Duration;
 
+use grasp_config::TimingMode;
+use grasp_core::policy::GripPolicy;
+use grasp_records::{ControllerKind, Summary};
 use grasp_tests::{bin, describe, root, services_named, Guard, Scratch};
-use serde_json::Value;
 
 fn paper() -> std::path::PathBuf {
     root().join("scenarios/paper.toml")
 }
 
-fn demo(out: &std::path::Path, wait: &str, extra: &[&str]) -> Value {
+fn demo(out: &std::path::Path, wait: &str, extra: &[&str]) -> Summary {
+    demo_of(&paper(), out, wait, extra)
+}
+
+fn demo_of(
+    scenario: &std::path::Path,
+    out: &std::path::Path,
+    wait: &str,
+    extra: &[&str],
+) -> Summary {
     let mut cmd = Command::new(bin("grasp-demo"));
-    cmd.arg(paper())
+    cmd.arg(scenario)
         .arg("--out")
         .arg(out)
         .args(["--wait", wait])
@@ -21,34 +32,35 @@ fn demo(out: &std::path::Path, wait: &str, extra: &[&str]) -> Value {
     let g = Guard::spawn("grasp-demo", cmd);
     let o = g.wait(Duration::from_secs(120));
     assert!(o.status.success(), "{}", describe(o.status, &o));
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    grasp_records::read_json(&out.join("summary.json")).unwrap()
 }
 
 #[test]
 fn paper_scenario_converges_without_losing_a_contact_and_lqr_alone_does_not() {
     let dir = Scratch::new("paper");
-    let s = demo(&dir.0, "event", &[]);
+    let sum = demo(&dir.0, "event", &[]);
+    let (s, u) = (&sum.optimized, &sum.unoptimized);
     // With contact optimization: settles within 2.5 s (paper: about 2 s), every angle below
     // 90 degrees, no contact lost, no slip.
-    let settle = s["settling_time_s"].as_f64().expect("settled");
+    let settle = s.settling_time_s.expect("settled");
     assert!(settle <= 2.5, "settling time {settle} s");
-    let max_angle = s["max_friction_angle_deg"].as_f64().unwrap();
-    assert!(max_angle < 90.0, "{max_angle}");
-    assert_eq!(s["contact_losses"], 0);
-    assert_eq!(s["slip_events"], 0);
-    assert_eq!(s["pulling_periods"], 0);
+    assert!(s.max_friction_angle_deg < 90.0, "{s:#?}");
+    assert_eq!(
+        (s.contact_losses, s.slip_events, s.pulling_periods),
+        (0, 0, 0)
+    );
     // Equal friction angles at the end (the min-max optimum is a crossing).
-    let f = &s["final_friction_angles_deg"];
-    assert!((f[0].as_f64().unwrap() - f[1].as_f64().unwrap()).abs() < 1e-6);
-    let fs = &s["final_state"];
-    assert!((fs[0].as_f64().unwrap() - 0.3345).abs() < 1e-3);
-    assert!((fs[2].as_f64().unwrap() - 0.4456).abs() < 1e-3);
+    let f = s.final_friction_angles_deg;
+    assert!((f[0] - f[1]).abs() < 1e-6, "{f:?}");
+    assert!((s.final_state[0] - 0.3345).abs() < 1e-3);
+    assert!((s.final_state[2] - 0.4456).abs() < 1e-3);
     // Without it: infeasible angles (above 90 degrees) and lost contacts.
-    let u = &s["unoptimized"];
-    assert!(u["max_friction_angle_deg"].as_f64().unwrap() > 90.0);
-    assert!(u["contact_losses"].as_u64().unwrap() > 0);
-    assert!(u["pulling_periods"].as_u64().unwrap() > 0);
-    assert!(u["k_n"]["min"] == 0.0 && u["k_n"]["max"] == 0.0);
+    assert!(u.max_friction_angle_deg > 90.0);
+    assert!(u.contact_losses > 0);
+    assert!(u.pulling_periods > 0);
+    assert!(u.k_n.min == 0.0 && u.k_n.max == 0.0);
+    assert_eq!(u.policy, GripPolicy::None);
+    assert_eq!(s.policy, GripPolicy::MinMax);
     // The figures of the paper's Fig. 5-10, PNG and SVG.
     for name in [
         "fig5_states",
@@ -60,6 +72,7 @@ fn paper_scenario_converges_without_losing_a_contact_and_lqr_alone_does_not() {
     ] {
         for ext in ["png", "svg"] {
             let p = dir.0.join(format!("{name}.{ext}"));
+            assert!(sum.figures.contains(&p), "{} not listed", p.display());
             assert!(
                 std::fs::metadata(&p)
                     .map(|m| m.len() > 1000)
@@ -69,15 +82,32 @@ fn paper_scenario_converges_without_losing_a_contact_and_lqr_alone_does_not() {
             );
         }
     }
-    for key in ["cycles", "late_commands", "latency_us", "mode"] {
-        assert!(!s[key].is_null(), "summary.json lacks {key}");
-        assert!(!u[key].is_null(), "unoptimized lacks {key}");
-    }
-    for q in ["p50", "p99", "p999", "max"] {
-        assert!(s["latency_us"][q].as_f64().unwrap() > 0.0);
-    }
-    assert_eq!(s["cycles"], 3000);
-    assert_eq!(s["mode"], "lockstep");
+    assert_eq!((s.cycles, u.cycles), (3000, 3000));
+    assert_eq!(s.latency_us.samples, 3000);
+    assert_eq!(s.mode, TimingMode::Lockstep);
+    assert_eq!(sum.controller, ControllerKind::Host);
+    assert!(sum.gains.exists(), "{}", sum.gains.display());
+}
+
+/// The figures README.md states for `bash scripts/main-job` (lock-step, identical on every
+/// run), to the digits it prints them with. A change that moves one of them fails here: update
+/// the README's table with it.
+#[test]
+fn the_readme_figures_of_the_lockstep_paper_run_are_those_of_the_code() {
+    let dir = Scratch::new("golden");
+    let sum = demo(&dir.0, "busy-poll", &["--no-plots"]);
+    let (s, u) = (&sum.optimized, &sum.unoptimized);
+    let r = |v: f64, digits: i32| (v * 10f64.powi(digits)).round() / 10f64.powi(digits);
+    assert_eq!(s.settling_time_s.map(|t| r(t, 3)), Some(0.422), "{s:#?}");
+    assert_eq!(r(s.max_friction_angle_deg, 2), 50.74);
+    assert_eq!(s.final_friction_angles_deg.map(|a| r(a, 2)), [42.08, 42.08]);
+    assert_eq!(r(s.k_n.min, 2), -3.65);
+    assert_eq!(r(s.k_n.r#final, 2), -3.64);
+    assert_eq!((s.slip_events, s.contact_losses), (0, 0));
+    assert_eq!(u.settling_time_s, None, "{u:#?}");
+    assert_eq!(r(u.max_friction_angle_deg, 2), 99.47);
+    assert_eq!(u.pulling_periods, 2870);
+    assert_eq!((u.slip_events, u.contact_losses), (130, 2));
 }
 
 #[test]
@@ -243,4 +273,103 @@ fn a_bad_scenario_file_is_refused_naming_the_field() {
         );
         assert!(String::from_utf8_lossy(&o.stderr).contains("friction.mu"));
     }
+}
+
+/// rt-loop's one line on stderr and its exit status, for a start that must be refused.
+fn refused_start(args: &[&std::ffi::OsStr]) -> String {
+    let mut cmd = Command::new(bin("rt-loop"));
+    cmd.args(args).args(["--run-id", "never-started"]);
+    let o = Guard::spawn("rt-loop", cmd).wait(Duration::from_secs(20));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(o.status, &o));
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    err
+}
+
+#[test]
+fn rt_loop_refuses_a_missing_or_stale_gain_table_naming_the_command_to_run() {
+    let dir = Scratch::new("gains");
+    // No table is compiled in for the antipodal scenario, and no gains file is given.
+    let anti = root().join("scenarios/antipodal.toml");
+    let err = refused_start(&[anti.as_os_str()]);
+    assert!(
+        err.contains("no gain table for scenario 'antipodal'"),
+        "{err}"
+    );
+    assert!(err.contains("grasp-design gains"), "{err}");
+    // A gains file made for the paper scenario, then the scenario's mass changes: stale.
+    let gains = dir.0.join("paper.gains.json");
+    let st = Command::new(bin("grasp-design"))
+        .arg("gains")
+        .arg(paper())
+        .arg("--out")
+        .arg(&gains)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let heavier = dir.0.join("heavier.toml");
+    let text = std::fs::read_to_string(paper()).unwrap();
+    std::fs::write(&heavier, text.replace("mass_kg = 0.05", "mass_kg = 0.06")).unwrap();
+    let err = refused_start(&[heavier.as_os_str(), "--gains".as_ref(), gains.as_os_str()]);
+    assert!(err.contains("is stale"), "{err}");
+    assert!(
+        err.contains(&format!(
+            "grasp-design gains {} --out {}",
+            heavier.display(),
+            gains.display()
+        )),
+        "{err}"
+    );
+    // The compiled-in paper table is stale for the heavier scenario too (same name).
+    let err = refused_start(&[heavier.as_os_str()]);
+    assert!(err.contains("compiled-in table 'paper' is stale"), "{err}");
+    // A different target does not enter the gain: the same gains file is accepted, and the
+    // start then fails only for want of a plant (exit 3, not 2).
+    let moved = dir.0.join("moved.toml");
+    std::fs::write(&moved, text.replace("0.3345, 0.0, 0.4456", "0.3, 0.0, 0.4")).unwrap();
+    let mut cmd = Command::new(bin("rt-loop"));
+    cmd.arg(&moved).arg("--gains").arg(&gains).args([
+        "--run-id",
+        &grasp_ipc::unique_run_id(),
+        "--peer-timeout-s",
+        "0.2",
+        "--fifo",
+        "0",
+    ]);
+    let o = Guard::spawn("rt-loop", cmd).wait(Duration::from_secs(20));
+    assert_eq!(o.status.code(), Some(3), "{}", describe(o.status, &o));
+    // A malformed gains file is refused with the command that writes it again.
+    std::fs::write(&gains, "{\"format\": 1}").unwrap();
+    let err = refused_start(&[paper().as_os_str(), "--gains".as_ref(), gains.as_os_str()]);
+    assert!(
+        err.contains("missing field") && err.contains("to write it again"),
+        "{err}"
+    );
+}
+
+/// The second scenario: an antipodal pinch, where the exact min-max is unbounded. The default
+/// policy, the least squeeze, holds the object with every friction angle at or inside the
+/// margin; LQR alone makes the fingers pull.
+#[test]
+fn antipodal_scenario_runs_the_least_squeeze_end_to_end() {
+    let dir = Scratch::new("antipodal");
+    let anti = root().join("scenarios/antipodal.toml");
+    let sum = demo_of(&anti, &dir.0, "busy-poll", &[]);
+    let (s, u) = (&sum.optimized, &sum.unoptimized);
+    assert_eq!(s.policy, GripPolicy::LeastSqueeze);
+    let cone_minus_margin = 1.3f64.atan().to_degrees() - 10.0;
+    assert!(
+        s.max_friction_angle_deg <= cone_minus_margin + 1e-9,
+        "{} > {cone_minus_margin}",
+        s.max_friction_angle_deg
+    );
+    assert_eq!(
+        (s.contact_losses, s.slip_events, s.pulling_periods),
+        (0, 0, 0)
+    );
+    assert!(s.settling_time_s.is_some(), "{s:#?}");
+    // A squeeze is needed: the holding force has a large part across the contact line.
+    assert!(s.k_n.r#final < -1.0, "{s:#?}");
+    assert!(u.pulling_periods > 0, "{u:#?}");
+    assert_eq!(sum.figures.len(), 12);
 }

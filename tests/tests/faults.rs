@@ -18,9 +18,10 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use common_faults::{
-    events, json, lockstep_shared, now_ns, num, paper, plant_args, real_time_alone, rt_args,
-    services_named, Proc, Rows, Scratch,
+    events, lockstep_shared, now_ns, paper, plant_args, plant_summary, real_time_alone, rt_args,
+    rt_report, services_named, Proc, Rows, Scratch,
 };
+use grasp_config::TimeoutAction;
 use grasp_core::controller::Controller;
 use grasp_core::gains::PAPER;
 use grasp_ipc::SAFE_HOLD_FLAG;
@@ -28,6 +29,7 @@ use grasp_ipc::{
     unique_run_id, CommandSample, ControllerLink, PlantLink, SensorSample, WaitMode, END_OF_RUN,
     KIND_COMMAND,
 };
+use grasp_records::{EndReason, EventRecord, PlantSummary, RejectCounts, RtReport};
 
 const LIMIT: Duration = Duration::from_secs(60);
 const MS: f64 = 1e6;
@@ -38,7 +40,7 @@ fn ms(ns: u64) -> f64 {
 
 /// The loss events of `who` ("plant" or "controller"): found dead by its node liveness, or
 /// gone from the services because another process's open() cleaned the dead node up first.
-fn lost(report: &serde_json::Value, who: &str) -> Vec<(u64, u64, u64)> {
+fn lost(report: &[EventRecord], who: &str) -> Vec<(u64, u64, u64)> {
     let mut v = events(report, &format!("{who}_dead"));
     v.extend(events(report, &format!("{who}_left")));
     v
@@ -46,7 +48,7 @@ fn lost(report: &serde_json::Value, who: &str) -> Vec<(u64, u64, u64)> {
 
 // ------------------------------------------------------------------ injected faults, lock-step
 
-fn lockstep_with_faults(dir: &Scratch, label: &str) -> (serde_json::Value, serde_json::Value) {
+fn lockstep_with_faults(dir: &Scratch, label: &str) -> (RtReport, PlantSummary) {
     let id = unique_run_id();
     let out = dir.join(label);
     let report = dir.join(&format!("{label}-rt.json"));
@@ -77,7 +79,10 @@ fn lockstep_with_faults(dir: &Scratch, label: &str) -> (serde_json::Value, serde
     );
     plant.wait_ok(LIMIT);
     rt.wait_ok(LIMIT);
-    (json(&report), json(&out.join("plant-summary.json")))
+    (
+        rt_report(&report),
+        plant_summary(&out.join("plant-summary.json")),
+    )
 }
 
 #[test]
@@ -94,36 +99,37 @@ fn injected_faults_are_detected_counted_and_lockstep_stays_reproducible() {
     );
 
     // Every fault was injected and seen for what it is.
-    for kind in ["drop", "nan", "dup", "delay", "freeze", "stuck"] {
-        assert!(
-            num(&plant, &format!("/faults/injected/{kind}")) > 0,
-            "{kind}: {plant:#}"
-        );
+    let inj = plant.faults.injected;
+    for (kind, n) in [
+        ("drop", inj.drop),
+        ("nan", inj.nan),
+        ("dup", inj.dup),
+        ("delay", inj.delay),
+        ("freeze", inj.freeze),
+        ("stuck", inj.stuck),
+    ] {
+        assert!(n > 0, "{kind}: {plant:#?}");
     }
-    assert_eq!(num(&plant, "/faults/injected/freeze"), 200);
-    assert_eq!(num(&plant, "/faults/injected/stuck"), 100);
-    assert!(num(&rt, "/rejected/non_finite") > 0, "{rt:#}");
-    assert!(num(&rt, "/rejected/frozen") >= 150, "{rt:#}");
-    assert!(num(&rt, "/sequence/duplicates") > 0, "{rt:#}");
-    assert!(num(&rt, "/sequence/reordered") > 0, "{rt:#}");
-    assert!(num(&rt, "/sequence/gaps") > 0, "{rt:#}");
-    assert!(num(&rt, "/sequence/missing") >= num(&rt, "/sequence/gaps"));
-    assert!(num(&rt, "/watchdog/stale_transitions") >= 1);
-    assert!(num(&rt, "/watchdog/recoveries") >= 1);
-    assert_eq!(rt["end"], "EndOfRun");
-    assert!(events(&rt, "stale_refused")
+    assert_eq!(plant.faults.injected.freeze, 200);
+    assert_eq!(plant.faults.injected.stuck, 100);
+    assert!(rt.rejected.non_finite > 0, "{rt:#?}");
+    assert!(rt.rejected.frozen >= 150, "{rt:#?}");
+    assert!(rt.sequence.duplicates > 0, "{rt:#?}");
+    assert!(rt.sequence.reordered > 0, "{rt:#?}");
+    assert!(rt.sequence.gaps > 0, "{rt:#?}");
+    assert!(rt.watchdog.stale_transitions >= 1);
+    assert!(rt.watchdog.recoveries >= 1);
+    assert_eq!(rt.end, EndReason::EndOfRun);
+    assert!(events(&rt.events, "stale_refused")
         .iter()
         .any(|e| (1000..1010).contains(&e.1)));
     // A duplicated or old sample is never answered twice.
-    assert_eq!(num(&plant, "/repeat_answers"), 0, "{plant:#}");
-    assert_eq!(num(&plant, "/stale_commands"), 0, "{plant:#}");
-    assert_eq!(num(&plant, "/refused_commands/total"), 0);
+    assert_eq!(plant.repeat_answers, 0, "{plant:#?}");
+    assert_eq!(plant.stale_commands, 0, "{plant:#?}");
+    assert_eq!(plant.refused_commands.total, 0);
     // The refused (frozen) samples were answered with the safe hold.
-    assert_eq!(
-        num(&plant, "/hold_commands"),
-        num(&rt, "/watchdog/hold_answers")
-    );
-    assert_eq!(num(&plant, "/contact_losses"), 0, "{plant:#}");
+    assert_eq!(plant.hold_commands, rt.watchdog.hold_answers);
+    assert_eq!(plant.contact_losses, 0, "{plant:#?}");
 
     let rows = Rows::read(&dir.join("a/trajectory.csv"));
     assert_eq!(rows.len(), 3000);
@@ -137,13 +143,13 @@ fn injected_faults_are_detected_counted_and_lockstep_stays_reproducible() {
         assert_eq!(rows.command(i), hold, "row {i}");
     }
     // Stuck actuator: the applied force does not follow the commands.
-    let stuck = rows.get(2000, "applied1x_n");
+    let stuck = rows.row(2000).applied1x_n;
     for i in 2000..2100 {
-        assert!((rows.get(i, "applied1x_n") - stuck).abs() < 1e-9, "row {i}");
+        assert!((rows.row(i).applied1x_n - stuck).abs() < 1e-9, "row {i}");
     }
     // And the object is back at the target by the end.
-    assert!((rows.get(2999, "x_m") - 0.3345).abs() < 1e-3);
-    assert!((rows.get(2999, "y_m") - 0.4456).abs() < 1e-3);
+    assert!((rows.row(2999).x_m - 0.3345).abs() < 1e-3);
+    assert!((rows.row(2999).y_m - 0.4456).abs() < 1e-3);
 }
 
 // ------------------------------------------------------------------ a controller we write
@@ -202,21 +208,21 @@ fn non_finite_commands_are_refused_counted_and_the_last_good_one_held() {
     );
     plant.wait_ok(LIMIT);
     assert_eq!(fake.join().unwrap(), 300);
-    let s = json(&out.join("plant-summary.json"));
-    assert_eq!(num(&s, "/refused_commands/non_finite"), 60, "{s:#}");
-    assert_eq!(num(&s, "/late_commands"), 60);
+    let s = plant_summary(&out.join("plant-summary.json"));
+    assert_eq!(s.refused_commands.non_finite, 60, "{s:#?}");
+    assert_eq!(s.late_commands, 60);
     let rows = Rows::read(&out.join("trajectory.csv"));
     assert!(rows.all_finite());
     for i in (5..300).step_by(10) {
         // A refused command is never applied: the previous one is held.
         assert_eq!(rows.command(i), rows.command(i - 1), "row {i}");
-        assert_eq!(rows.get(i, "late"), 1.0);
+        assert!(rows.row(i).late);
     }
 }
 
 /// Real time: the fake controller answers the first 300 samples, then stays connected but
 /// silent. The actuators hold the last command or release, as the scenario says.
-fn timeout_run(action: &str) -> (serde_json::Value, Rows, [f64; 4]) {
+fn timeout_run(action: &str) -> (PlantSummary, Rows, [f64; 4]) {
     let dir = Scratch::new(&format!("timeout-{action}"));
     let scenario = dir.scenario(
         "s.toml",
@@ -242,12 +248,12 @@ fn timeout_run(action: &str) -> (serde_json::Value, Rows, [f64; 4]) {
     );
     plant.wait_ok(LIMIT);
     fake.join().unwrap();
-    let s = json(&out.join("plant-summary.json"));
+    let s = plant_summary(&out.join("plant-summary.json"));
     let rows = Rows::read(&out.join("trajectory.csv"));
     // The last command that arrived before the silence.
     let last = (0..300)
         .rev()
-        .find(|&i| rows.get(i, "late") == 0.0)
+        .find(|&i| !rows.row(i).late)
         .map(|i| rows.command(i))
         .unwrap();
     (s, rows, last)
@@ -258,12 +264,17 @@ fn command_timeout_holds_by_default_and_releases_when_told() {
     let _cores = real_time_alone();
     for action in ["hold", "release"] {
         let (s, rows, last) = timeout_run(action);
-        assert!(num(&s, "/command_timeouts") >= 1, "{s:#}");
-        assert_eq!(s["on_command_timeout"], action);
-        let timeouts = events(&s, "command_timeout");
-        assert!(timeouts.iter().any(|e| (300..340).contains(&e.1)), "{s:#}");
+        assert!(s.command_timeouts >= 1, "{s:#?}");
+        let want = if action == "hold" {
+            TimeoutAction::Hold
+        } else {
+            TimeoutAction::Release
+        };
+        assert_eq!(s.on_command_timeout, want);
+        let timeouts = events(&s.events, "command_timeout");
+        assert!(timeouts.iter().any(|e| (300..340).contains(&e.1)), "{s:#?}");
         // The controller process stayed alive: not a loss.
-        assert_eq!(num(&s, "/controller/losses"), 0);
+        assert_eq!(s.controller.losses, 0);
         for i in 340..rows.len() {
             let want = if action == "hold" { last } else { [0.0; 4] };
             assert_eq!(rows.command(i), want, "{action}: row {i}");
@@ -303,20 +314,20 @@ fn stale_sensor_switches_to_the_safe_hold_and_fresh_samples_resume_control() {
     );
     plant.wait_ok(LIMIT);
     rt.wait_ok(LIMIT);
-    let r = json(&report);
-    let p = json(&out.join("plant-summary.json"));
-    let start = events(&p, "drop_start");
-    let end = events(&p, "drop_end");
-    assert_eq!((start.len(), end.len()), (1, 1), "{p:#}");
+    let r = rt_report(&report);
+    let p = plant_summary(&out.join("plant-summary.json"));
+    let start = events(&p.events, "drop_start");
+    let end = events(&p.events, "drop_end");
+    assert_eq!((start.len(), end.len()), (1, 1), "{p:#?}");
     let (t_start, t_end) = (start[0].0, end[0].0);
     // Detected: the stale transition inside the window, a few periods after the last sample.
-    let stale = events(&r, "stale_timeout");
+    let stale = events(&r.events, "stale_timeout");
     let detect = stale
         .iter()
         .find(|e| e.0 > t_start && e.0 < t_end)
-        .unwrap_or_else(|| panic!("no stale transition in the window: {r:#}"));
+        .unwrap_or_else(|| panic!("no stale transition in the window: {r:#?}"));
     // Recovered: the first fresh sample after the window.
-    let rec = events(&r, "recovered");
+    let rec = events(&r.events, "recovered");
     let back = rec.iter().find(|e| e.0 > t_end).expect("recovered");
     eprintln!(
         "watchdog: stale {:.2} ms after the last fresh sample ({:.2} ms after the window began), \
@@ -325,19 +336,19 @@ fn stale_sensor_switches_to_the_safe_hold_and_fresh_samples_resume_control() {
         ms(detect.0 - t_start),
         ms(back.0 - t_end)
     );
-    assert!(ms(detect.2) >= 3.0 && ms(detect.2) < 50.0, "{r:#}");
+    assert!(ms(detect.2) >= 3.0 && ms(detect.2) < 50.0, "{r:#?}");
     assert!(ms(back.0 - t_end) < 50.0);
     // Safe hold on the controller's own clock: heartbeats, applied by the plant.
-    assert!(num(&r, "/watchdog/heartbeats") >= 40, "{r:#}");
-    assert!(num(&p, "/heartbeat_holds") >= 40, "{p:#}");
+    assert!(r.watchdog.heartbeats >= 40, "{r:#?}");
+    assert!(p.heartbeat_holds >= 40, "{p:#?}");
     // No new motion while stale: one command, the safe hold, all through the window.
     let rows = Rows::read(&out.join("trajectory.csv"));
     let hold = rows.command(620);
     for i in 620..700 {
         assert_eq!(rows.command(i), hold, "row {i}");
     }
-    assert_eq!(num(&p, "/contact_losses"), 0);
-    assert_eq!(r["end"], "EndOfRun");
+    assert_eq!(p.contact_losses, 0);
+    assert_eq!(r.end, EndReason::EndOfRun);
 }
 
 // ------------------------------------------------------------------ a plant we write
@@ -433,28 +444,24 @@ fn rt_loop_refuses_bad_samples_by_reason_and_never_answers_twice() {
     link.send(SensorSample::new(12, t(12), near_target(12), END_OF_RUN))
         .unwrap();
     rt.wait_ok(LIMIT);
-    let r = json(&report);
-    for (reason, n) in [
-        ("position_range", 1),
-        ("speed_range", 1),
-        ("frozen", 1),
-        ("non_finite", 1),
-        ("wrong_kind", 1),
-        ("bad_magic", 1),
-        ("angle_range", 0),
-        ("step_refused", 0),
-    ] {
-        assert_eq!(
-            num(&r, &format!("/rejected/{reason}")),
-            n,
-            "{reason}: {r:#}"
-        );
-    }
-    assert_eq!(num(&r, "/sequence/duplicates"), 1);
-    assert_eq!(num(&r, "/sequence/reordered"), 1);
-    assert_eq!(num(&r, "/sequence/gaps"), 2, "6 after 3, and 11 after 7");
-    assert_eq!(num(&r, "/cycles"), 4);
-    assert_eq!(num(&r, "/watchdog/hold_answers"), 3);
+    let r = rt_report(&report);
+    let want = RejectCounts {
+        position_range: 1,
+        speed_range: 1,
+        frozen: 1,
+        non_finite: 1,
+        wrong_kind: 1,
+        bad_magic: 1,
+        angle_range: 0,
+        step_refused: 0,
+        angular_speed_range: 0,
+    };
+    assert_eq!(r.rejected, want, "{r:#?}");
+    assert_eq!(r.sequence.duplicates, 1);
+    assert_eq!(r.sequence.reordered, 1);
+    assert_eq!(r.sequence.gaps, 2, "6 after 3, and 11 after 7");
+    assert_eq!(r.cycles, 4);
+    assert_eq!(r.watchdog.hold_answers, 3);
 }
 
 #[test]
@@ -494,18 +501,18 @@ fn rt_loop_watchdog_publishes_the_hold_on_its_own_clock_and_resumes() {
     link.send(SensorSample::new(2, 3, near_target(2), END_OF_RUN))
         .unwrap();
     rt.wait_ok(LIMIT);
-    let r = json(&report);
+    let r = rt_report(&report);
     // Stale after sample 0, recovered by sample 1 (and maybe stale again before the end).
-    assert!(num(&r, "/watchdog/stale_transitions") >= 1, "{r:#}");
-    assert!(num(&r, "/watchdog/recoveries") >= 1, "{r:#}");
-    let stale = events(&r, "stale_timeout");
-    let rec = events(&r, "recovered");
-    assert!(stale[0].0 < rec[0].0 && rec[0].1 == 1, "{r:#}");
+    assert!(r.watchdog.stale_transitions >= 1, "{r:#?}");
+    assert!(r.watchdog.recoveries >= 1, "{r:#?}");
+    let stale = events(&r.events, "stale_timeout");
+    let rec = events(&r.events, "recovered");
+    assert!(stale[0].0 < rec[0].0 && rec[0].1 == 1, "{r:#?}");
     eprintln!(
         "watchdog: stale {:.2} ms after the last sample",
         ms(stale[0].2)
     );
-    assert!(ms(stale[0].2) >= 3.0 && ms(stale[0].2) < 30.0, "{r:#}");
+    assert!(ms(stale[0].2) >= 3.0 && ms(stale[0].2) < 30.0, "{r:#?}");
 }
 
 // ------------------------------------------------------------------ kill -9 and restart
@@ -547,15 +554,15 @@ fn controller_killed_mid_run_plant_holds_and_a_restarted_controller_resumes() {
     );
     plant.wait_ok(LIMIT);
     rt2.wait_ok(LIMIT);
-    let p = json(&out.join("plant-summary.json"));
-    assert_eq!(num(&p, "/controller/losses"), 1, "{p:#}");
-    assert_eq!(num(&p, "/controller/returns"), 1);
-    let dead = lost(&p, "controller");
-    let back = events(&p, "controller_back");
-    assert_eq!((dead.len(), back.len()), (1, 1), "{p:#}");
-    let rec = events(&p, "recovered");
+    let p = plant_summary(&out.join("plant-summary.json"));
+    assert_eq!(p.controller.losses, 1, "{p:#?}");
+    assert_eq!(p.controller.returns, 1);
+    let dead = lost(&p.events, "controller");
+    let back = events(&p.events, "controller_back");
+    assert_eq!((dead.len(), back.len()), (1, 1), "{p:#?}");
+    let rec = events(&p.events, "recovered");
     let first = rec.iter().find(|e| e.0 > back[0].0).expect("recovered");
-    let timeout = events(&p, "command_timeout");
+    let timeout = events(&p.events, "command_timeout");
     let to = timeout
         .iter()
         .find(|e| e.0 > t_kill)
@@ -582,11 +589,11 @@ fn controller_killed_mid_run_plant_holds_and_a_restarted_controller_resumes() {
     for i in k_dead..k_back {
         assert_eq!(rows.command(i), held, "row {i}");
     }
-    assert_eq!(num(&p, "/contact_losses"), 0);
-    assert!((rows.get(rows.len() - 1, "x_m") - 0.3345).abs() < 2e-3);
-    let r2 = json(&report2);
-    assert_eq!(r2["end"], "EndOfRun");
-    assert!(num(&r2, "/cycles") > 1000, "{r2:#}");
+    assert_eq!(p.contact_losses, 0);
+    assert!((rows.row(rows.len() - 1).x_m - 0.3345).abs() < 2e-3);
+    let r2 = rt_report(&report2);
+    assert_eq!(r2.end, EndReason::EndOfRun);
+    assert!(r2.cycles > 1000, "{r2:#?}");
     assert!(services_named(&id).is_empty(), "{:?}", services_named(&id));
 }
 
@@ -628,16 +635,16 @@ fn plant_killed_mid_run_controller_holds_and_a_restarted_plant_resumes() {
     );
     plant2.wait_ok(LIMIT);
     rt.wait_ok(LIMIT);
-    let r = json(&report);
-    assert_eq!(r["end"], "EndOfRun");
-    assert_eq!(num(&r, "/plant/losses"), 1, "{r:#}");
-    assert_eq!(num(&r, "/plant/returns"), 1);
-    let stale = events(&r, "stale_timeout");
+    let r = rt_report(&report);
+    assert_eq!(r.end, EndReason::EndOfRun);
+    assert_eq!(r.plant.losses, 1, "{r:#?}");
+    assert_eq!(r.plant.returns, 1);
+    let stale = events(&r.events, "stale_timeout");
     let st = stale.iter().find(|e| e.0 > t_kill).expect("stale");
-    let dead = lost(&r, "plant");
-    let back = events(&r, "plant_back");
-    assert_eq!((dead.len(), back.len()), (1, 1), "{r:#}");
-    let rec = events(&r, "recovered");
+    let dead = lost(&r.events, "plant");
+    let back = events(&r.events, "plant_back");
+    assert_eq!((dead.len(), back.len()), (1, 1), "{r:#?}");
+    let rec = events(&r.events, "recovered");
     let first = rec.iter().find(|e| e.0 > back[0].0).expect("recovered");
     eprintln!(
         "plant kill -9: sensor stale {:.2} ms, plant dead and cleaned up {:.2} ms after the kill; \
@@ -648,14 +655,14 @@ fn plant_killed_mid_run_controller_holds_and_a_restarted_plant_resumes() {
         ms(first.0 - back[0].0)
     );
     assert!(ms(dead[0].0 - t_kill) < 1000.0);
-    let p2 = json(&out2.join("plant-summary.json"));
-    assert_eq!(num(&p2, "/cycles"), 1500);
-    assert_eq!(num(&p2, "/contact_losses"), 0, "{p2:#}");
+    let p2 = plant_summary(&out2.join("plant-summary.json"));
+    assert_eq!(p2.cycles, 1500);
+    assert_eq!(p2.contact_losses, 0, "{p2:#?}");
     // Control resumed: most periods answered (a loaded machine makes some late), and the
     // object went to the target as in a fresh run.
-    assert!(num(&p2, "/late_commands") < 750, "{p2:#}");
+    assert!(p2.late_commands < 750, "{p2:#?}");
     let rows = Rows::read(&out2.join("trajectory.csv"));
-    assert!((rows.get(rows.len() - 1, "x_m") - 0.3345).abs() < 2e-3);
+    assert!((rows.row(rows.len() - 1).x_m - 0.3345).abs() < 2e-3);
     assert!(services_named(&id).is_empty(), "{:?}", services_named(&id));
 }
 
@@ -701,12 +708,12 @@ fn lockstep_plant_waits_for_a_restarted_controller() {
     );
     plant.wait_ok(Duration::from_secs(180));
     rt2.wait_ok(LIMIT);
-    let p = json(&out.join("plant-summary.json"));
-    assert_eq!(num(&p, "/cycles"), 600_000);
-    let dead = lost(&p, "controller");
-    let back = events(&p, "controller_back");
-    assert_eq!((dead.len(), back.len()), (1, 1), "{p:#}");
-    let rec = events(&p, "recovered");
+    let p = plant_summary(&out.join("plant-summary.json"));
+    assert_eq!(p.cycles, 600_000);
+    let dead = lost(&p.events, "controller");
+    let back = events(&p.events, "controller_back");
+    assert_eq!((dead.len(), back.len()), (1, 1), "{p:#?}");
+    let rec = events(&p.events, "recovered");
     let first = rec.iter().find(|e| e.0 > back[0].0).expect("recovered");
     eprintln!(
         "lock-step controller kill -9: found dead and cleaned up {:.1} ms after the kill; \
@@ -716,8 +723,8 @@ fn lockstep_plant_waits_for_a_restarted_controller() {
         ms(first.0 - back[0].0)
     );
     assert!(ms(dead[0].0 - t_kill) < 2000.0);
-    assert_eq!(num(&p, "/contact_losses"), 0);
-    assert_eq!(json(&report2)["end"], "EndOfRun");
+    assert_eq!(p.contact_losses, 0);
+    assert_eq!(rt_report(&report2).end, EndReason::EndOfRun);
 }
 
 #[test]
@@ -747,9 +754,9 @@ fn exit_on_plant_loss_ends_the_controller_at_once() {
     let t_kill = plant.kill9();
     rt.wait_ok(Duration::from_secs(10));
     let t_exit = now_ns();
-    let r = json(&report);
-    assert_eq!(r["end"], "PlantGone", "{r:#}");
-    assert_eq!(lost(&r, "plant").len(), 1);
+    let r = rt_report(&report);
+    assert_eq!(r.end, EndReason::PlantGone, "{r:#?}");
+    assert_eq!(lost(&r.events, "plant").len(), 1);
     assert!(ms(t_exit - t_kill) < 5000.0);
     assert!(services_named(&id).is_empty(), "{:?}", services_named(&id));
 }

@@ -12,7 +12,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
+use grasp_records::{EventRecord, PlantSummary, RtReport, TrajectoryRow};
 
 pub use grasp_tests::{bin, root, services_named};
 
@@ -214,81 +214,60 @@ pub fn plant_args(scenario: &Path, run_id: &str, out: &Path, extra: &[&str]) -> 
     run_args(scenario, run_id, &own, extra)
 }
 
-/// Reads a JSON file.
-pub fn json(p: &Path) -> Value {
-    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    serde_json::from_str(&t).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+/// Reads rt-loop's report.
+pub fn rt_report(p: &Path) -> RtReport {
+    grasp_records::read_json(p).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// A report's events of one kind: `(t_ns, seq, span_ns)`.
-pub fn events(report: &Value, kind: &str) -> Vec<(u64, u64, u64)> {
-    report["events"]
-        .as_array()
-        .expect("events")
+/// Reads plant-sim's summary.
+pub fn plant_summary(p: &Path) -> PlantSummary {
+    grasp_records::read_json(p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Events of one kind: `(t_ns, seq, span_ns)`.
+pub fn events(events: &[EventRecord], kind: &str) -> Vec<(u64, u64, u64)> {
+    events
         .iter()
-        .filter(|e| e["kind"] == kind)
-        .map(|e| {
-            (
-                e["t_ns"].as_u64().unwrap(),
-                e["seq"].as_u64().unwrap(),
-                e["span_ns"].as_u64().unwrap(),
-            )
-        })
+        .filter(|e| e.kind == kind)
+        .map(|e| (e.t_ns, e.seq, e.span_ns))
         .collect()
 }
 
-/// The `u64` at a JSON pointer (`/a/b`).
-pub fn num(v: &Value, pointer: &str) -> u64 {
-    v.pointer(pointer)
-        .and_then(Value::as_u64)
-        .unwrap_or_else(|| panic!("{pointer} missing in {v:#}"))
-}
-
-/// One trajectory row: column name to value.
-pub struct Rows {
-    header: Vec<String>,
-    rows: Vec<Vec<f64>>,
-}
+/// A trajectory.csv, read with the record type plant-sim writes it with.
+pub struct Rows(pub Vec<TrajectoryRow>);
 
 impl Rows {
     /// Reads trajectory.csv.
     pub fn read(p: &Path) -> Self {
-        let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-        let mut lines = text.lines();
-        let header = lines
-            .next()
-            .unwrap()
-            .split(',')
-            .map(str::to_string)
-            .collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
-            .collect();
-        Self { header, rows }
+        Self(grasp_records::read_trajectory(p).unwrap_or_else(|e| panic!("{e}")))
     }
 
     /// Number of rows.
     pub fn len(&self) -> usize {
-        self.rows.len()
+        self.0.len()
     }
 
-    /// Value of `col` in row `i`.
-    pub fn get(&self, i: usize, col: &str) -> f64 {
-        let c = self
-            .header
-            .iter()
-            .position(|h| h == col)
-            .unwrap_or_else(|| panic!("no column {col}"));
-        self.rows[i][c]
+    /// Row `i`.
+    pub fn row(&self, i: usize) -> &TrajectoryRow {
+        &self.0[i]
     }
 
     /// The commanded forces of row `i`.
     pub fn command(&self, i: usize) -> [f64; 4] {
-        ["f1x_n", "f1y_n", "f2x_n", "f2y_n"].map(|c| self.get(i, c))
+        self.0[i].forces_n()
     }
 
-    /// Every number finite.
+    /// Every number finite (the friction angles of a vanished force are NaN by definition and
+    /// are not counted).
     pub fn all_finite(&self) -> bool {
-        self.rows.iter().flatten().all(|v| v.is_finite())
+        self.0.iter().all(|r| {
+            r.state()
+                .iter()
+                .chain(&r.forces_n())
+                .chain(&r.equilibrating_n())
+                .chain(&r.applied_n())
+                .chain(&[r.t_s, r.k_n])
+                .all(|v| v.is_finite())
+        })
     }
 }
