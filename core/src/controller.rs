@@ -314,6 +314,32 @@ mod tests {
     }
 
     #[test]
+    fn a_vanished_equilibrating_force_reads_90_degrees_before_the_squeeze() {
+        // No environment force and the target at the rest pose: at the target the command
+        // before the internal force is zero at both fingers.
+        let spec = ControllerSpec {
+            stiffness: [0.0; 3],
+            ..PAPER
+        };
+        for policy in [
+            GripPolicy::None,
+            GripPolicy::MinMax,
+            GripPolicy::LeastSqueeze,
+        ] {
+            let sut = Controller::<f64>::with_policy(&spec, policy).unwrap();
+            let out = sut.step(&spec.target).unwrap();
+            assert_eq!(out.equilibrating_n, [0.0; 4]);
+            assert_eq!(out.theta_before_rad, [core::f64::consts::FRAC_PI_2; 2]);
+            if policy == GripPolicy::None {
+                assert_eq!(out.theta_rad, out.theta_before_rad);
+                assert_eq!(out.status, GripStatus::Pulling);
+            } else {
+                assert!(out.k_n != 0.0, "{policy:?}");
+            }
+        }
+    }
+
+    #[test]
     fn huge_finite_state_never_gives_a_non_finite_command() {
         let sut = Controller::<f32>::new(&PAPER).unwrap();
         let x = [f32::MAX, -f32::MAX, f32::MAX, 0.0, 1e30, f32::MAX];

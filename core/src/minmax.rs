@@ -115,7 +115,8 @@ impl<T: Real> Line<T> {
         self.c + k * self.d
     }
 
-    /// Cosine of the friction angle at k (`-1` for a zero force, which cannot be a grip).
+    /// Cosine of the friction angle at k: 0 (90 degrees) for a vanished force, as
+    /// [`crate::friction`] defines it.
     #[inline]
     pub fn cos(&self, k: T) -> T {
         let t = self.a + k * self.b;
@@ -124,7 +125,7 @@ impl<T: Real> Line<T> {
         if len > T::zero() {
             n / len
         } else {
-            -T::one()
+            T::zero()
         }
     }
 
@@ -132,7 +133,7 @@ impl<T: Real> Line<T> {
     #[inline]
     pub fn limit_angle(&self, positive: bool) -> T {
         let d = if positive { self.d } else { -self.d };
-        self.b.abs().atan2_native(d)
+        angle_rad(self.b, d)
     }
 }
 
@@ -400,7 +401,8 @@ pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
 /// With `|t| = |P| sin theta` and `n = |P| cos theta` for theta in [0, pi]:
 /// `|t| / (|t| + n)` for `n >= 0` (0 to 1 as theta goes from 0 to 90 degrees) and
 /// `2 - |t| / (|t| - n)` for `n < 0` (1 to 2 as theta goes on to 180 degrees). Both pieces are
-/// strictly increasing in theta and meet at 1. A zero force gets 2, the worst.
+/// strictly increasing in theta and meet at 1. A vanished force gets 1, the value of 90 degrees,
+/// as [`crate::friction`] defines its angle.
 ///
 /// ```
 /// use grasp_core::minmax::pseudo_angle;
@@ -410,6 +412,7 @@ pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
 /// assert!(a < b && b < c);
 /// assert_eq!(b, 0.5);
 /// assert_eq!(c, 1.5);
+/// assert_eq!(pseudo_angle(0.0_f64, 0.0), 1.0); // a vanished force: 90 degrees
 /// ```
 #[inline]
 pub fn pseudo_angle<T: Real>(t_abs: T, n: T) -> T {
@@ -419,7 +422,7 @@ pub fn pseudo_angle<T: Real>(t_abs: T, n: T) -> T {
         if d > zero {
             t_abs / d
         } else {
-            T::TWO
+            T::one()
         }
     } else {
         T::TWO - t_abs / (t_abs - n)
@@ -570,6 +573,36 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn a_vanished_force_reads_90_degrees_in_every_measure() {
+        // Finger 1's force vanishes at k = -1: P1 = (1, 0) + k (1, 0).
+        let l = Line::<f64> {
+            a: 1.0,
+            b: 1.0,
+            c: 0.0,
+            d: 0.0,
+        };
+        let v = Line::<f64> {
+            a: 0.0,
+            b: 0.0,
+            c: 0.0,
+            d: 0.0,
+        };
+        for (line, k) in [(l, -1.0), (v, 0.0), (v, 3.0)] {
+            assert_eq!(line.angle(k), core::f64::consts::FRAC_PI_2);
+            assert_eq!(line.cos(k), 0.0);
+            assert_eq!(line.key(k), 1.0);
+            // The same values as a purely tangential force (n.P = 0, t.P != 0).
+            let tangential = Line { a: 2.0, ..line };
+            assert_eq!(tangential.angle(k), line.angle(k));
+            assert_eq!(tangential.cos(k), line.cos(k));
+            assert_eq!(tangential.key(k), line.key(k));
+        }
+        // Ordering: below every pulling force, above every pushing one.
+        assert!(pseudo_angle(0.0_f64, 0.0) > pseudo_angle(1.0, 1e-10));
+        assert!(pseudo_angle(0.0_f64, 0.0) < pseudo_angle(1.0, -1e-10));
     }
 
     #[test]

@@ -12,7 +12,13 @@
 //!   `|k| <= max_grip_force`; the answer is its point nearest to 0. When the interval is empty the
 //!   best available command is the min-max k restricted to the force limit (the objective is
 //!   quasi-convex, so the restricted optimum is the clamp of the unrestricted one), reported as
-//!   [`KSource::BestEffort`] and, by the angles it gives, as slip risk.
+//!   [`KSource::BestEffort`]; its status follows from the angles it gives against the friction
+//!   cone `atan(mu)` (without the margin): [`GripStatus::SlipRisk`] when a force leaves the cone,
+//!   [`GripStatus::Held`] when only the margin is lost. The same fallback answers when the
+//!   margin leaves no cone (`margin >= atan(mu)`), and when the admissible set has no point
+//!   nearest to zero: its end towards zero is a k where a fingertip force vanishes (a vanished
+//!   force does not push, see [`crate::friction`]), so the set is open there; a zero wrench is
+//!   the common case.
 //! * [`GripPolicy::None`]: no internal force (LQR alone), for comparison.
 //!
 //! **Default: [`GripPolicy::LeastSqueeze`].** On random grasps the exact min-max is unbounded in
@@ -81,7 +87,8 @@ pub enum GripStatus {
     Held = 0,
     /// Both fingers push, but a force lies outside its friction cone: the contact would slip.
     SlipRisk = 1,
-    /// A finger would have to pull (friction angle of 90 degrees or more): contact loss.
+    /// A finger would have to pull, or its force vanishes (friction angle of 90 degrees or more,
+    /// see [`crate::friction`]): contact loss.
     Pulling = 2,
 }
 
@@ -312,6 +319,55 @@ mod tests {
         let sut = GripPolicy::None.decide(&antipodal(1.0), &limits());
         assert_eq!(sut.k_n, 0.0);
         assert_eq!(sut.status, GripStatus::Pulling);
+    }
+
+    #[test]
+    fn least_squeeze_on_a_zero_wrench_falls_back_to_the_min_max() {
+        // Nothing to hold: every squeeze k < 0 meets the margin, k = 0 is where both forces
+        // vanish (no push), so the admissible set has no least |k|. The fallback is the min-max
+        // plateau point (1 N of squeeze), inside the cones.
+        let lines = lines_from_geometry(
+            [[0.0, 0.05], [0.0, -0.05]],
+            [[0.0, -1.0], [0.0, 1.0]],
+            [[0.0, 0.0], [0.0, 0.0]],
+        )
+        .unwrap();
+        let sut = GripPolicy::LeastSqueeze.decide(&lines, &limits());
+        assert_eq!(sut.source, KSource::BestEffort);
+        assert_eq!(sut.k_n, -1.0);
+        assert_eq!(sut.status, GripStatus::Held);
+        assert_eq!(sut.theta_rad, [0.0, 0.0]);
+        // No internal force: both forces vanish, 90 degrees, contact loss.
+        let none = GripPolicy::None.decide(&lines, &limits());
+        assert_eq!(none.theta_rad, [core::f64::consts::FRAC_PI_2; 2]);
+        assert_eq!(none.status, GripStatus::Pulling);
+    }
+
+    #[test]
+    fn paper_rule_prefers_a_vanished_force_to_a_pulling_one() {
+        // Crossings at k = -1 and k = 1. At k = -1 finger 1's force vanishes and finger 2 pulls
+        // (cos -1); at k = 1 finger 1's force is tangential and finger 2's vanishes, both at
+        // 90 degrees (cos 0), no pull: the better of the two. (Were a vanished force scored as
+        // the worst angle, both would tie at -1 and the first root, -1, would be taken.)
+        let lines = [
+            Line {
+                a: 1.0,
+                b: 1.0,
+                c: 0.0,
+                d: 0.0,
+            },
+            Line {
+                a: 0.0,
+                b: 0.0,
+                c: -1.0,
+                d: 1.0,
+            },
+        ];
+        let sut = GripPolicy::PaperRule.decide(&lines, &limits());
+        assert_eq!(sut.source, KSource::Crossing);
+        assert_eq!(sut.k_n, 1.0);
+        assert_eq!(sut.status, GripStatus::Pulling);
+        assert_eq!(sut.theta_rad, [core::f64::consts::FRAC_PI_2; 2]);
     }
 
     #[test]
