@@ -31,8 +31,8 @@
 //! fragile object, and falls back to the min-max when the margin cannot be met.
 //! The paper scenario runs the exact min-max, as the paper does.
 
-use crate::minmax::{crossings, feasible_interval, search, Line, Search};
-use crate::real::{max, min, Real};
+use crate::minmax::{crossings, search, Line, Search};
+use crate::real::{is_positive, max, min, Real};
 
 /// How k is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -248,9 +248,10 @@ fn least_squeeze<T: Real>(lines: &[Line<T>; 2], limits: &PreparedLimits<T>) -> (
     if let Some(tau) = limits.margin_tan {
         if let Some((lo, hi)) = margin_interval(lines, tau, limits.max_grip_force_n) {
             // The admissible set also needs both normals strictly positive; with tau > 0 the
-            // bounds imply c + k d >= 0, equal to 0 only where the force vanishes.
+            // bounds imply c + k d >= 0, equal to 0 only where the force vanishes. Checked at k
+            // itself, as the min-max search does: the ends of the feasible interval are rounded.
             let k = min(max(T::zero(), lo), hi);
-            if feasible_interval(lines).is_some_and(|f| f.contains(k)) {
+            if is_positive(lines[0].normal(k)) && is_positive(lines[1].normal(k)) {
                 return (k, KSource::LeastSqueeze);
             }
         }
