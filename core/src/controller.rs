@@ -18,7 +18,7 @@
 use crate::grasp::Grasp;
 use crate::minmax::Line;
 use crate::model::{Contact, GraspModel, ModelError, Object};
-use crate::policy::{GripLimits, GripPolicy, GripStatus, KSource, PreparedLimits};
+use crate::policy::{GripLimits, GripPolicy, GripStatus, KSource, LimitsError, PreparedLimits};
 use crate::real::{rotate, Real};
 
 /// Everything the controller needs, in `f64` constants: what the host generates from a scenario.
@@ -111,7 +111,9 @@ impl core::error::Error for StepError {}
 pub enum ConfigError {
     /// The grasp model is invalid.
     Model(ModelError),
-    /// A controller field is not finite or out of range (the field is named).
+    /// A controller field is not finite or out of range, named as in the scenario file:
+    /// `gain`, `target`, `friction.mu`, `grip.margin_deg` (the spec's `margin_rad`),
+    /// `grip.max_force_n` (the spec's `max_grip_force_n`).
     Field(&'static str),
 }
 
@@ -192,14 +194,15 @@ impl<T: Real> Controller<T> {
                 return Err(ConfigError::Field("target"));
             }
         }
-        let margin = T::c(spec.margin_rad);
-        if !(margin.is_finite() && margin >= T::zero()) {
-            return Err(ConfigError::Field("grip.margin_deg"));
-        }
-        let max_force = T::c(spec.max_grip_force_n);
-        if !(max_force.is_finite() && max_force > T::zero()) {
-            return Err(ConfigError::Field("grip.max_force_n"));
-        }
+        // Checked in T too: a force limit too large for f32 becomes infinite and is refused.
+        let limits = GripLimits::new(model.mu, T::c(spec.margin_rad), T::c(spec.max_grip_force_n))
+            .map_err(|e| {
+                ConfigError::Field(match e {
+                    LimitsError::Mu => "friction.mu",
+                    LimitsError::Margin => "grip.margin_deg",
+                    LimitsError::MaxGripForce => "grip.max_force_n",
+                })
+            })?;
         // Holding wrench at the target pose, in the object frame at the target angle.
         let w = model.holding_wrench([target[0], target[2], target[4]]);
         let (s, c) = target[4].sin_cos_native();
@@ -213,11 +216,7 @@ impl<T: Real> Controller<T> {
             u_ff: [p1[0], p1[1], p2[0], p2[1]],
             grasp,
             policy,
-            limits: PreparedLimits::new(&GripLimits {
-                mu: model.mu,
-                margin_rad: margin,
-                max_grip_force_n: max_force,
-            }),
+            limits: PreparedLimits::new(&limits),
         })
     }
 
@@ -311,6 +310,53 @@ mod tests {
         let mut x = PAPER.target;
         x[3] = f64::NAN;
         assert_eq!(sut.step(&x), Err(StepError::NonFiniteState { index: 3 }));
+    }
+
+    #[test]
+    fn non_finite_grip_limits_are_refused_naming_the_field() {
+        for (margin, force, field) in [
+            (f64::NAN, 20.0, "grip.margin_deg"),
+            (f64::INFINITY, 20.0, "grip.margin_deg"),
+            (-0.1, 20.0, "grip.margin_deg"),
+            (0.03, f64::NAN, "grip.max_force_n"),
+            (0.03, f64::INFINITY, "grip.max_force_n"),
+            (0.03, 0.0, "grip.max_force_n"),
+        ] {
+            let spec = ControllerSpec {
+                margin_rad: margin,
+                max_grip_force_n: force,
+                ..PAPER
+            };
+            for policy in [GripPolicy::MinMax, GripPolicy::LeastSqueeze] {
+                let e = Controller::<f64>::with_policy(&spec, policy).unwrap_err();
+                assert_eq!(e, ConfigError::Field(field), "{margin} {force}");
+                assert_eq!(
+                    e.to_string(),
+                    format!("{field}: not a finite number in range")
+                );
+                let e = Controller::<f32>::with_policy(&spec, policy).unwrap_err();
+                assert_eq!(e, ConfigError::Field(field));
+            }
+        }
+        // Finite in f64, infinite in f32: refused by the f32 controller only.
+        let spec = ControllerSpec {
+            max_grip_force_n: 1e39,
+            ..PAPER
+        };
+        assert!(Controller::<f64>::new(&spec).is_ok());
+        assert_eq!(
+            Controller::<f32>::new(&spec),
+            Err(ConfigError::Field("grip.max_force_n"))
+        );
+        // mu is part of the model and refused there, by name.
+        let spec = ControllerSpec {
+            mu: f64::NAN,
+            ..PAPER
+        };
+        assert_eq!(
+            Controller::<f64>::new(&spec),
+            Err(ConfigError::Model(ModelError::NonFinite("friction.mu")))
+        );
     }
 
     #[test]

@@ -48,7 +48,8 @@ pub enum GripPolicy {
     LeastSqueeze,
 }
 
-/// Physical limits of the grip.
+/// Physical limits of the grip. Build them with [`GripLimits::new`], which refuses values that
+/// would make the policies compute with NaN; a struct literal is taken as given.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GripLimits<T> {
     /// Coulomb friction coefficient.
@@ -57,6 +58,85 @@ pub struct GripLimits<T> {
     pub margin_rad: T,
     /// The largest internal force magnitude |k| a policy may command, N.
     pub max_grip_force_n: T,
+}
+
+/// Which grip limit was refused, and why.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LimitsError {
+    /// `mu` is NaN, infinite, or not greater than zero.
+    Mu,
+    /// `margin_rad` is NaN, infinite, or negative.
+    Margin,
+    /// `max_grip_force_n` is NaN, infinite, or not greater than zero.
+    MaxGripForce,
+}
+
+impl LimitsError {
+    /// The name of the refused field of [`GripLimits`].
+    pub const fn field(self) -> &'static str {
+        match self {
+            Self::Mu => "mu",
+            Self::Margin => "margin_rad",
+            Self::MaxGripForce => "max_grip_force_n",
+        }
+    }
+
+    /// What the field must be.
+    pub const fn requirement(self) -> &'static str {
+        match self {
+            Self::Mu | Self::MaxGripForce => "must be a finite number greater than zero",
+            Self::Margin => "must be a finite number >= 0",
+        }
+    }
+}
+
+impl core::fmt::Display for LimitsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}: {}", self.field(), self.requirement())
+    }
+}
+
+impl core::error::Error for LimitsError {}
+
+impl<T: Real> GripLimits<T> {
+    /// Checked limits: `mu` finite and greater than zero, `margin_rad` finite and not negative
+    /// (a margin of `atan(mu)` or more is allowed: it leaves no cone, and the least squeeze falls
+    /// back to the min-max), `max_grip_force_n` finite and greater than zero.
+    ///
+    /// ```
+    /// use grasp_core::policy::{GripLimits, LimitsError};
+    /// assert!(GripLimits::new(0.5_f64, 0.03, 20.0).is_ok());
+    /// assert_eq!(GripLimits::new(0.5_f64, f64::NAN, 20.0), Err(LimitsError::Margin));
+    /// assert_eq!(
+    ///     GripLimits::new(0.5_f64, 0.03, f64::INFINITY).unwrap_err().to_string(),
+    ///     "max_grip_force_n: must be a finite number greater than zero"
+    /// );
+    /// ```
+    pub fn new(mu: T, margin_rad: T, max_grip_force_n: T) -> Result<Self, LimitsError> {
+        let limits = Self {
+            mu,
+            margin_rad,
+            max_grip_force_n,
+        };
+        limits.check()?;
+        Ok(limits)
+    }
+
+    /// The checks of [`GripLimits::new`], for limits built as a struct literal; the first field
+    /// that fails, in the order mu, margin, force limit.
+    pub fn check(&self) -> Result<(), LimitsError> {
+        let zero = T::zero();
+        if !(self.mu.is_finite() && self.mu > zero) {
+            return Err(LimitsError::Mu);
+        }
+        if !(self.margin_rad.is_finite() && self.margin_rad >= zero) {
+            return Err(LimitsError::Margin);
+        }
+        if !(self.max_grip_force_n.is_finite() && self.max_grip_force_n > zero) {
+            return Err(LimitsError::MaxGripForce);
+        }
+        Ok(())
+    }
 }
 
 /// Where the chosen k came from.
@@ -120,7 +200,8 @@ pub struct PreparedLimits<T> {
 }
 
 impl<T: Real> PreparedLimits<T> {
-    /// Computes the derived values (one arctangent and one tangent).
+    /// Computes the derived values (one arctangent and one tangent). The limits are taken as
+    /// given: check them first ([`GripLimits::new`] or [`GripLimits::check`]).
     pub fn new(limits: &GripLimits<T>) -> Self {
         let alpha = limits.mu.atan() - limits.margin_rad;
         Self {
@@ -320,6 +401,56 @@ mod tests {
         let sut = GripPolicy::None.decide(&antipodal(1.0), &limits());
         assert_eq!(sut.k_n, 0.0);
         assert_eq!(sut.status, GripStatus::Pulling);
+    }
+
+    #[test]
+    fn limits_refuse_non_finite_and_out_of_range_values_naming_the_field() {
+        let (nan, inf) = (f64::NAN, f64::INFINITY);
+        assert_eq!(GripLimits::new(0.5, 0.03, 20.0).unwrap().check(), Ok(()));
+        for mu in [nan, inf, -inf, 0.0, -0.5] {
+            assert_eq!(
+                GripLimits::new(mu, 0.03, 20.0),
+                Err(LimitsError::Mu),
+                "{mu}"
+            );
+        }
+        for m in [nan, inf, -inf, -1e-9] {
+            assert_eq!(
+                GripLimits::new(0.5, m, 20.0),
+                Err(LimitsError::Margin),
+                "{m}"
+            );
+        }
+        for f in [nan, inf, -inf, 0.0, -1.0] {
+            let e = GripLimits::new(0.5, 0.03, f);
+            assert_eq!(e, Err(LimitsError::MaxGripForce), "{f}");
+        }
+        // A margin of the whole cone or more is a limit, not an error: it leaves no cone.
+        let wide = GripLimits::new(0.5, 1.0, 20.0).unwrap();
+        assert_eq!(PreparedLimits::new(&wide).margin_tan, None);
+        // In f32 as well, and the first bad field is named.
+        assert_eq!(
+            GripLimits::new(f32::NAN, f32::NAN, f32::NAN),
+            Err(LimitsError::Mu)
+        );
+        assert_eq!(
+            GripLimits::new(0.5f32, 0.0, f32::INFINITY),
+            Err(LimitsError::MaxGripForce)
+        );
+        assert_eq!(
+            LimitsError::Mu.to_string(),
+            "mu: must be a finite number greater than zero"
+        );
+        assert_eq!(
+            LimitsError::Margin.to_string(),
+            "margin_rad: must be a finite number >= 0"
+        );
+        // A literal with a NaN field is what `check` is for.
+        let bad = GripLimits {
+            max_grip_force_n: nan,
+            ..limits()
+        };
+        assert_eq!(bad.check(), Err(LimitsError::MaxGripForce));
     }
 
     #[test]
