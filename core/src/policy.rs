@@ -159,6 +159,22 @@ pub enum KSource {
     Infeasible = 6,
 }
 
+impl KSource {
+    /// The snake_case name of the variant (`"least_squeeze"`, `"best_effort"`, ...), as the
+    /// host tools print it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Zero => "zero",
+            Self::Crossing => "crossing",
+            Self::Limit => "limit",
+            Self::NoRoot => "no_root",
+            Self::LeastSqueeze => "least_squeeze",
+            Self::BestEffort => "best_effort",
+            Self::Infeasible => "infeasible",
+        }
+    }
+}
+
 /// What the chosen command does at the contacts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
@@ -170,6 +186,17 @@ pub enum GripStatus {
     /// A finger would have to pull, or its force vanishes (friction angle of 90 degrees or more,
     /// see [`crate::friction`]): contact loss.
     Pulling = 2,
+}
+
+impl GripStatus {
+    /// The snake_case name of the variant (`"held"`, `"slip_risk"`, `"pulling"`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Held => "held",
+            Self::SlipRisk => "slip_risk",
+            Self::Pulling => "pulling",
+        }
+    }
 }
 
 /// The policy's decision.
@@ -451,6 +478,32 @@ mod tests {
             ..limits()
         };
         assert_eq!(bad.check(), Err(LimitsError::MaxGripForce));
+    }
+
+    #[test]
+    fn enum_names_are_the_snake_case_variant_names() {
+        let sources = [
+            (KSource::Zero, "zero"),
+            (KSource::Crossing, "crossing"),
+            (KSource::Limit, "limit"),
+            (KSource::NoRoot, "no_root"),
+            (KSource::LeastSqueeze, "least_squeeze"),
+            (KSource::BestEffort, "best_effort"),
+            (KSource::Infeasible, "infeasible"),
+        ];
+        for (i, (s, name)) in sources.iter().enumerate() {
+            assert_eq!(s.name(), *name);
+            assert_eq!(*s as usize, i);
+        }
+        let statuses = [
+            (GripStatus::Held, "held"),
+            (GripStatus::SlipRisk, "slip_risk"),
+            (GripStatus::Pulling, "pulling"),
+        ];
+        for (i, (s, name)) in statuses.iter().enumerate() {
+            assert_eq!(s.name(), *name);
+            assert_eq!(*s as usize, i);
+        }
     }
 
     #[test]
