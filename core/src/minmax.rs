@@ -30,8 +30,16 @@
 //! either a cut point, a finite end of `F`, or `k -> +-infinity`. At a finite end of `F` some
 //! `c_i + k d_i -> 0+` and `theta_i -> 90 degrees`, while every interior point has both angles
 //! below 90 degrees: a finite end is never the minimum. (The one exception is an end where the
-//! whole force `P_i` vanishes; then `a_i + k b_i` and `c_i + k d_i` share their root, `s_i` is
-//! constant on `F`, and the plateau rule below applies.) A zero `z_i` is the minimum only when the
+//! whole force `P_i` vanishes; then `a_i + k b_i` and `c_i + k d_i` share their root and `s_i` is
+//! constant on `F`. When the other angle is constant too, the plateau rule below applies. When it
+//! falls towards that end below `theta_i`'s constant, the infimum is approached only at the end,
+//! which is not in `F`: there finger i's force has vanished, it does not push (90 degrees, see
+//! [`crate::friction`]). The infimum is then not attained, and the search does not chase the
+//! vanishing force: it reports the best crossing inside `F` or the probe below, above the
+//! infimum. This takes one finger's force exactly along the contact line, `F_i = -k_v dir_i`, for
+//! instance a finger with no equilibrating force; a force off the line by any amount has a
+//! crossing near `k_v` instead, at which that finger's force is as small.
+//! `a_vanishing_end_is_not_chased` below pins the case.) A zero `z_i` is the minimum only when the
 //! other angle is not larger there; if it is smaller, `theta_i` alone is the maximum and has its
 //! minimum 0 there, so both are 0: a crossing. Hence the infimum is attained at a crossing of
 //! eq 12 (where both angles are equal) or is only approached as `|k| -> infinity`, where
@@ -603,6 +611,36 @@ mod tests {
         // Ordering: below every pulling force, above every pushing one.
         assert!(pseudo_angle(0.0_f64, 0.0) > pseudo_angle(1.0, 1e-10));
         assert!(pseudo_angle(0.0_f64, 0.0) < pseudo_angle(1.0, -1e-10));
+    }
+
+    #[test]
+    fn a_vanishing_end_is_not_chased() {
+        // Found by the least-squeeze brute force: finger 1 has no equilibrating force, so P1 = k u
+        // pushes for k < 0 at 0 degrees and vanishes at k = 0; finger 2's angle falls towards
+        // k = 0, where it is 0. The infimum, 0, is approached only as k -> 0-, where finger 1
+        // stops pushing: not attained. The search reports its probe (1 N inside the end).
+        let r: [[f64; 2]; 2] = [[0.01, 0.0], [-0.01, 0.0]];
+        let n = [[-1.0, 0.0], [0.9907141808447217, 0.13596106749055734]];
+        let f = [[0.0, 0.0], [0.19814283616894435, 0.02719221349811147]];
+        match solve(r, n, f).unwrap() {
+            MinMax::Optimal { k, thetas_rad, .. } => {
+                assert_eq!(k, -1.0);
+                assert_eq!(thetas_rad[0], 0.0);
+                assert!((thetas_rad[1] - 0.11369206690055085).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        let l = lines_from_geometry(r, n, f).unwrap();
+        let near = objective(&l, -1e-9).0;
+        assert!(near < 1e-9 && l[0].normal(-1e-9) > 0.0, "{near}");
+        // Off the line by 1e-9 N: an ordinary crossing near the end, with a tiny finger-1 force.
+        let f = [[0.0, 1e-9], f[1]];
+        match solve(r, n, f).unwrap() {
+            MinMax::Optimal { k, theta_rad, .. } => {
+                assert!(k < 0.0 && k > -1e-4 && theta_rad < 1e-4, "{k} {theta_rad}");
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

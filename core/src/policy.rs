@@ -11,7 +11,8 @@
 //!   is two half-lines), so the admissible set is an interval, intersected with
 //!   `|k| <= max_grip_force`; the answer is its point nearest to 0. When the interval is empty the
 //!   best available command is the min-max k restricted to the force limit (the objective is
-//!   quasi-convex, so the restricted optimum is the clamp of the unrestricted one), reported as
+//!   quasi-convex, so the restricted optimum is the clamp of the unrestricted one; the one
+//!   exception is an infimum at a vanishing force, not attained, see [`crate::minmax`]), reported as
 //!   [`KSource::BestEffort`]; its status follows from the angles it gives against the friction
 //!   cone `atan(mu)` (without the margin): [`GripStatus::SlipRisk`] when a force leaves the cone,
 //!   [`GripStatus::Held`] when only the margin is lost. The same fallback answers when the
