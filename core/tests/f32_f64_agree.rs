@@ -5,6 +5,7 @@
 
 use grasp_core::controller::Controller;
 use grasp_core::gains::PAPER;
+use grasp_core::policy::{GripPolicy, KSource};
 
 fn deriv(
     a: &[[f64; 6]; 6],
@@ -22,17 +23,19 @@ fn deriv(
     d
 }
 
-#[test]
-fn f32_and_f64_agree_to_f32_precision_over_the_paper_run() {
+/// The worst relative force difference and the worst angle difference between the f32 and
+/// f64 controllers over the paper run with `policy`, and how often each source occurred.
+fn run(policy: GripPolicy) -> (f64, f64, [usize; 7]) {
     let model = PAPER.model::<f64>().unwrap();
     let (a, b) = model.state_matrices();
-    let c64 = Controller::<f64>::new(&PAPER).unwrap();
-    let c32 = Controller::<f32>::new(&PAPER).unwrap();
+    let c64 = Controller::<f64>::with_policy(&PAPER, policy).unwrap();
+    let c32 = Controller::<f32>::with_policy(&PAPER, policy).unwrap();
     let off = [0.0; 6];
     let dt = 1.0 / PAPER.rate_hz;
     let mut x = PAPER.initial_state;
     let mut worst_force = 0.0f64;
     let mut worst_angle = 0.0f64;
+    let mut sources = [0usize; 7];
     for _ in 0..3000 {
         let o64 = c64.step(&x).unwrap();
         let o32 = c32.step(&x.map(|v| v as f32)).unwrap();
@@ -45,6 +48,7 @@ fn f32_and_f64_agree_to_f32_precision_over_the_paper_run() {
         }
         assert_eq!(o64.source, o32.source);
         assert_eq!(o64.status, o32.status);
+        sources[o64.source as usize] += 1;
         // RK4 on the linear model with the f64 command held over the period.
         let u = o64.forces_n;
         let k1 = deriv(&a, &b, &x, &u, &off);
@@ -56,10 +60,38 @@ fn f32_and_f64_agree_to_f32_precision_over_the_paper_run() {
         let k4 = deriv(&a, &b, &x4, &u, &off);
         x = std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
     }
+    // The run converged to the target (the linear model has no rotation effects).
+    assert!((x[0] - PAPER.target[0]).abs() < 1e-4 && (x[2] - PAPER.target[2]).abs() < 1e-4);
+    (worst_force, worst_angle, sources)
+}
+
+#[test]
+fn f32_and_f64_agree_to_f32_precision_over_the_paper_run() {
+    let (worst_force, worst_angle, _) = run(PAPER.policy);
     println!("worst relative force difference {worst_force:e}, worst angle difference {worst_angle:e} rad");
     // f32 has a 6e-8 unit roundoff; the step chains a few dozen operations.
     assert!(worst_force < 1e-5, "{worst_force:e}");
     assert!(worst_angle < 1e-5, "{worst_angle:e}");
-    // The run converged to the target (the linear model has no rotation effects).
-    assert!((x[0] - PAPER.target[0]).abs() < 1e-4 && (x[2] - PAPER.target[2]).abs() < 1e-4);
+}
+
+/// The same with the default policy, the least squeeze: the squeeze, set where an angle meets
+/// the margin, agrees to f32 precision too, and both precisions take the same branch at every
+/// step. Most steps keep the margin; 14 steps of the transient (41 to 54 ms) cannot (the
+/// min-max there lies inside the friction cone but above the margin angle) and fall back to the
+/// min-max.
+#[test]
+fn f32_and_f64_least_squeeze_agree_over_the_paper_run() {
+    let (worst_force, worst_angle, sources) = run(GripPolicy::LeastSqueeze);
+    println!(
+        "least squeeze: worst relative force difference {worst_force:e}, worst angle difference \
+         {worst_angle:e} rad, sources {sources:?}"
+    );
+    let (least, best) = (
+        sources[KSource::LeastSqueeze as usize],
+        sources[KSource::BestEffort as usize],
+    );
+    assert_eq!(least + best, 3000, "{sources:?}");
+    assert!(least > 2900 && best > 0, "{sources:?}");
+    assert!(worst_force < 1e-5, "{worst_force:e}");
+    assert!(worst_angle < 1e-5, "{worst_angle:e}");
 }

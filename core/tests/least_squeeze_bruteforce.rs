@@ -567,6 +567,19 @@ fn check(c: &Case) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// How far the f32 rounding of the inputs alone turns finger i's force at a fixed k, to first
+/// order, radians: each input moves by the unit roundoff `2^-24` of its size, so
+/// `P = f + k dir` moves by about `2^-24 (|f| + |k| (1 + (|r1| + |r2|) / |r1 - r2|))` (the
+/// direction is the difference of the two rounded points, normalised) and turns by that over
+/// `|P|`. Large only where the force is small against its parts: a steep angle.
+fn rounding_turn(c: &Case, i: usize, k: f64) -> f64 {
+    let len = |v: V| v[0].hypot(v[1]);
+    let d = [c.r[0][0] - c.r[1][0], c.r[0][1] - c.r[1][1]];
+    let amplification = 1.0 + (len(c.r[0]) + len(c.r[1])) / len(d);
+    let moved = 2f64.powi(-24) * (len(c.f[i]) + k.abs() * amplification);
+    moved / c.at(k)[i].2
+}
+
 /// The f32 decision agrees with the f64 one. The least squeeze stops where an angle reaches
 /// the margin angle; which of k and the angle is well defined there depends on the slope of
 /// the angle in k:
@@ -574,7 +587,9 @@ fn check(c: &Case) -> Result<(), TestCaseError> {
 /// * steep (a narrow pushing interval, hundreds of rad per N, as in the min-max test): the f32
 ///   rounding of the inputs moves the angle at the answer far more than the answer itself, so
 ///   the squeeze must agree (relative 1e-4) and the f32 angle must be the true (f64) angle at
-///   the f32 squeeze;
+///   the f32 squeeze, to 1e-3 rad plus what the rounding of the inputs turns the force at that
+///   squeeze ([`rounding_turn`]: where a force is small the angle at a fixed k is itself
+///   ill-conditioned);
 /// * flat (a force that moves almost along its cone edge as k changes): the squeeze is
 ///   ill-conditioned, a rounding moves it far, while the angle there stays the margin angle:
 ///   the (f64) angle at the f32 squeeze must agree to 1e-3 rad.
@@ -609,9 +624,10 @@ fn agree(c: &Case) -> Result<(), TestCaseError> {
                 );
                 for i in 0..2 {
                     let true_angle = c.at(k32)[i].1;
+                    let tol = 1e-3 + rounding_turn(c, i, k32);
                     prop_assert!(
-                        (f64::from(d32.theta_rad[i]) - true_angle).abs() < 1e-3,
-                        "the f32 angle is not the angle at its k ({true_angle}): {}",
+                        (f64::from(d32.theta_rad[i]) - true_angle).abs() < tol,
+                        "the f32 angle is not the angle at its k ({true_angle}, within {tol}): {}",
                         info
                     );
                 }
@@ -644,6 +660,90 @@ fn agree(c: &Case) -> Result<(), TestCaseError> {
         _ => prop_assert!(false, "different answers: {}", info),
     }
     Ok(())
+}
+
+/// Steep: found in a deterministic sample of 200000 cases (7 such): at k = -13.75 N finger 2's
+/// force is 9.2e-4 N (its equilibrating force nearly along the contact line), so its angle turns
+/// by about 1000 rad per N. The f32 squeeze is within 1e-7 (relative) of the f64 one, the f64
+/// angle there 1.1e-3 rad above the f64 answer's, and the f32 angle 1.6e-3 rad below the f64
+/// angle at the same squeeze: the rounding of the inputs turns that small force by up to
+/// 4.5e-3 rad.
+#[test]
+fn f32_on_a_steep_grasp_is_as_good_as_its_squeeze() {
+    let c = Case {
+        kind: Kind::Bounded,
+        r: [
+            [0.09610562784217347, 0.0038570927469023485],
+            [0.09681274802722709, -0.06488362617040776],
+        ],
+        n: [
+            [-0.995205330551121, -0.09780771974969059],
+            [-0.4887198388532472, 0.872440782581406],
+        ],
+        f: [
+            [-3.869356365311388, 13.621320005636557],
+            [0.14056785442042996, -13.749248663967084],
+        ],
+        mu: 1.1921731296534157,
+        margin_rad: 0.1469854525729704,
+        max_force_n: 44.97585950515455,
+    };
+    check(&c).unwrap();
+    let (d64, d32) = (c.decide(), c.decide_f32());
+    assert_eq!(
+        (d64.source, d32.source),
+        (KSource::LeastSqueeze, KSource::LeastSqueeze)
+    );
+    let (k64, k32) = (d64.k_n, f64::from(d32.k_n));
+    assert!((k32 - k64).abs() < 1e-6 * k64.abs(), "{k64} {k32}");
+    let (w64, w32) = (
+        c.worst_if_pushing(k64).unwrap(),
+        c.worst_if_pushing(k32).unwrap(),
+    );
+    assert!(
+        (w64 - w32).abs() > 1e-3,
+        "no longer steep: test the case again"
+    );
+    let at = c.at(k32)[1].1;
+    assert!((f64::from(d32.theta_rad[1]) - at).abs() > 1e-3);
+    assert!(rounding_turn(&c, 1, k32) > 4e-3);
+    agree(&c).unwrap();
+}
+
+/// Flat: a squeeze of 1e4 N, far out where finger 1's angle creeps down to its limit, 1e-4 rad
+/// below the margin angle (about 1e-8 rad per N). The f32 rounding of the inputs and of the
+/// margin moves the angle by about 1e-7 rad, and so the squeeze by some 10 N; the angle at the
+/// f32 squeeze is still the margin angle.
+#[test]
+fn f32_on_a_flat_grasp_is_as_good_as_its_angle() {
+    let (mu, margin): (f64, f64) = (0.5, 2f64.to_radians());
+    let alpha = mu.atan() - margin;
+    let delta = 1e-4;
+    let c = Case {
+        kind: Kind::HalfInfinite,
+        r: [[0.0, 0.05], [0.0, -0.05]],
+        n: [unit(-FRAC_PI_2 + alpha - delta), [0.0, 1.0]],
+        f: [[-1.0, 0.0], [1.0, 0.0]],
+        mu,
+        margin_rad: margin,
+        max_force_n: 3e4,
+    };
+    check(&c).unwrap();
+    let (d64, d32) = (c.decide(), c.decide_f32());
+    assert_eq!(
+        (d64.source, d32.source),
+        (KSource::LeastSqueeze, KSource::LeastSqueeze)
+    );
+    let (k64, k32) = (d64.k_n, f64::from(d32.k_n));
+    // Where finger 1's angle, alpha - delta + atan(1/|k|), reaches alpha.
+    assert!((k64 + 1.0 / delta.tan()).abs() < 1e-6 * k64.abs(), "{k64}");
+    assert!(
+        (k32 - k64).abs() > 1e-4 * k64.abs(),
+        "no longer flat: test the case again ({k64} {k32})"
+    );
+    let w32 = c.worst_if_pushing(k32).unwrap();
+    assert!((w32 - alpha).abs() < 1e-6, "{w32} {alpha}");
+    agree(&c).unwrap();
 }
 
 proptest! {
