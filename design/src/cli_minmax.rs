@@ -69,6 +69,17 @@ pub fn solve_line(line: &str) -> Value {
 
 /// Runs the command over all input lines; returns the exit status (0, or 1 on an I/O error).
 pub fn run(input: &mut dyn BufRead, out: &mut dyn Write, err: &mut dyn Write) -> i32 {
+    each_line(input, out, err, solve_line)
+}
+
+/// Prints `solve(line)` for each non-blank input line (trimmed); the exit status: 0, or 1 on an
+/// I/O error. The loop of the JSON-lines commands (`minmax`, `grip`).
+pub fn each_line(
+    input: &mut dyn BufRead,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+    solve: fn(&str) -> Value,
+) -> i32 {
     let mut line = String::new();
     loop {
         line.clear();
@@ -83,7 +94,7 @@ pub fn run(input: &mut dyn BufRead, out: &mut dyn Write, err: &mut dyn Write) ->
         if line.trim().is_empty() {
             continue;
         }
-        let v = solve_line(line.trim());
+        let v = solve(line.trim());
         if let Err(e) = writeln!(out, "{v}") {
             let _ = writeln!(err, "error: writing stdout: {e}");
             return 1;

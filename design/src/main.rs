@@ -12,6 +12,7 @@ grasp-design: host tool of the planar grasp controller
 
 USAGE:
   grasp-design lqr                     one LQR problem, JSON on stdin
+  grasp-design grip                    grip policies (internal force k), JSON lines on stdin
   grasp-design minmax                  friction-angle min-max problems, JSON lines on stdin
   grasp-design gains SCENARIO [--rust] the gain table of a scenario file
   grasp-design survey [--count N] [--seed S]
@@ -32,6 +33,17 @@ minmax
           Unbounded: k is null, theta_deg is the limit as |k| -> infinity.
           A bad line gets {\"error\":\"...\"} and the rest is still processed.
 
+grip
+  stdin, one problem a line: the six vectors of minmax, and
+          \"mu\":.., \"margin_deg\":.., \"max_force_n\":.., \"policy\":\"none\"|\"paper-rule\"|\"min-max\"|\"least-squeeze\"
+          friction coefficient, least-squeeze margin below the cone atan(mu) in degrees,
+          force limit |k| <= max_force_n, grip policy.
+  stdout, one answer a line:
+          {\"k\":..,\"theta1_deg\":..,\"theta2_deg\":..,\"source\":\"..\",\"status\":\"..\",\"force_limited\":..}
+          source: zero, crossing, limit, no_root, least_squeeze, best_effort, infeasible;
+          status: held, slip_risk, pulling (against the cone atan(mu), without the margin).
+          A bad line gets {\"error\":\"...\"} naming the field, and the rest is still processed.
+
 gains SCENARIO
   Designs and verifies the scenario's gain (continuous or discrete LQR as the file says) and
   prints {\"scenario\",\"design\",\"rate_hz\",\"k\",\"s\",\"poles\",\"residual\"} as JSON; with --rust, the
@@ -51,6 +63,11 @@ fn main() -> ExitCode {
             0
         }
         Some("lqr") => cli_lqr::run(
+            &mut io::stdin().lock(),
+            &mut io::stdout(),
+            &mut io::stderr(),
+        ),
+        Some("grip") => grasp_design::cli_grip::run(
             &mut io::stdin().lock(),
             &mut io::stdout(),
             &mut io::stderr(),

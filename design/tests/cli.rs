@@ -1,4 +1,5 @@
-//! The two JSON contracts and the gains command, through the real `grasp-design` binary.
+//! The JSON contracts (lqr, minmax, grip) and the gains command, through the real
+//! `grasp-design` binary.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::io::Write;
@@ -122,4 +123,279 @@ fn gains_on_a_bad_file_names_the_field() {
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(err.contains("object.inertia_kg_m2"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn json_lines(out: &Output) -> Vec<Value> {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout.clone())
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn grip_contract_line_by_line() {
+    let antipodal = r#""r1":[0,0.05],"r2":[0,-0.05],"n1":[0,-1],"n2":[0,1],"f1":[1,0],"f2":[1,0]"#;
+    let limits = r#""mu":0.5,"margin_deg":2,"max_force_n":20"#;
+    let input = [
+        format!(r#"{{{antipodal},{limits},"policy":"least-squeeze"}}"#),
+        "{oops".to_string(),
+        format!(r#"{{{antipodal},{limits},"policy":"min-max"}}"#),
+        format!(r#"{{{antipodal},"mu":0.5,"margin_deg":2,"policy":"none"}}"#),
+        String::new(),
+        format!(r#"{{{antipodal},"mu":0.5,"margin_deg":2,"max_force_n":-1e400,"policy":"none"}}"#),
+        format!(r#"{{{antipodal},{limits},"policy":"max-min"}}"#),
+        format!(r#"{{{antipodal},"mu":0,"margin_deg":2,"max_force_n":20,"policy":"none"}}"#),
+        // 15 N tangential needs 30 N of squeeze at mu = 0.5: over the 20 N limit.
+        format!(
+            r#"{{"r1":[0,0.05],"r2":[0,-0.05],"n1":[0,-1],"n2":[0,1],"f1":[15,0],"f2":[15,0],{limits},"policy":"least-squeeze"}}"#
+        ),
+        format!(
+            r#"{{"r1":[0.05,0],"r2":[-0.05,0],"n1":[0,1],"n2":[0,1],"f1":[0,-1],"f2":[0,1],{limits},"policy":"paper-rule"}}"#
+        ),
+    ]
+    .join("\n");
+    let lines = json_lines(&run(&["grip"], &input));
+    assert_eq!(lines.len(), 9, "{lines:?}");
+    let keys: Vec<&String> = lines[0].as_object().unwrap().keys().collect();
+    assert_eq!(
+        keys,
+        [
+            "force_limited",
+            "k",
+            "source",
+            "status",
+            "theta1_deg",
+            "theta2_deg"
+        ]
+    );
+    let alpha = 0.5f64.atan() - 2f64.to_radians();
+    assert!((lines[0]["k"].as_f64().unwrap() + 1.0 / alpha.tan()).abs() < 1e-12);
+    assert!((lines[0]["theta2_deg"].as_f64().unwrap() - alpha.to_degrees()).abs() < 1e-9);
+    assert_eq!(lines[0]["source"], "least_squeeze");
+    assert_eq!(lines[0]["status"], "held");
+    assert_eq!(lines[0]["force_limited"], false);
+    assert!(lines[1]["error"]
+        .as_str()
+        .unwrap()
+        .starts_with("invalid input"));
+    assert_eq!(lines[2]["k"], -20.0);
+    assert_eq!(lines[2]["source"], "limit");
+    assert_eq!(lines[2]["force_limited"], true);
+    assert_eq!(lines[3]["error"], "max_force_n: missing");
+    let e = lines[4]["error"].as_str().unwrap();
+    assert!(e.starts_with("max_force_n: not a finite number"), "{e}");
+    let e = lines[5]["error"].as_str().unwrap();
+    assert!(e.starts_with("policy: unknown policy 'max-min'"), "{e}");
+    assert_eq!(
+        lines[6]["error"],
+        "mu: must be a finite number greater than zero"
+    );
+    assert_eq!(lines[7]["source"], "best_effort");
+    assert_eq!(lines[7]["status"], "slip_risk");
+    assert_eq!(lines[7]["k"], -20.0);
+    assert_eq!(lines[7]["force_limited"], true);
+    // No k makes both push: the paper rule takes a crossing all the same, where finger 1 pulls.
+    assert_eq!(lines[8]["source"], "crossing");
+    assert_eq!(lines[8]["status"], "pulling");
+}
+
+/// Random grasps and limits, as JSON lines for `grip` with `policy`, and the same geometry for
+/// `minmax`.
+fn random_problems(count: usize, seed: u64, policy: &str) -> (Vec<Value>, String, String) {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut problems = Vec::new();
+    let (mut grip, mut minmax) = (String::new(), String::new());
+    for _ in 0..count {
+        let mut v = || [rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2)];
+        let (r1, r2) = (v(), v());
+        let mut unit = || {
+            let a: f64 = rng.gen_range(-3.2..3.2);
+            [a.cos(), a.sin()]
+        };
+        let (n1, n2) = (unit(), unit());
+        let mut force = || [rng.gen_range(-5.0..5.0), rng.gen_range(-5.0..5.0)];
+        let (f1, f2) = (force(), force());
+        let geometry =
+            serde_json::json!({"r1": r1, "r2": r2, "n1": n1, "n2": n2, "f1": f1, "f2": f2});
+        let mut p = geometry.clone();
+        p["mu"] = rng.gen_range(0.2..1.5).into();
+        p["margin_deg"] = rng.gen_range(0.5..10.0).into();
+        p["max_force_n"] = rng.gen_range(2.0..50.0).into();
+        p["policy"] = policy.into();
+        grip.push_str(&format!("{p}\n"));
+        minmax.push_str(&format!("{geometry}\n"));
+        problems.push(p);
+    }
+    (problems, grip, minmax)
+}
+
+fn vec2(v: &Value) -> [f64; 2] {
+    [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()]
+}
+
+/// Each finger's (normal component, friction angle in degrees) at k, from the raw vectors.
+fn at(p: &Value, k: f64) -> [(f64, f64); 2] {
+    let (r1, r2) = (vec2(&p["r1"]), vec2(&p["r2"]));
+    let d = [r1[0] - r2[0], r1[1] - r2[1]];
+    let l = d[0].hypot(d[1]);
+    let u = [d[0] / l, d[1] / l];
+    let dirs = [u, [-u[0], -u[1]]];
+    let name = [("n1", "f1"), ("n2", "f2")];
+    std::array::from_fn(|i| {
+        let (n, f) = (vec2(&p[name[i].0]), vec2(&p[name[i].1]));
+        let pk = [f[0] + k * dirs[i][0], f[1] + k * dirs[i][1]];
+        let nl = n[0].hypot(n[1]);
+        let normal = (n[0] * pk[0] + n[1] * pk[1]) / nl;
+        let tangential = (n[0] * pk[1] - n[1] * pk[0]) / nl;
+        (normal, tangential.abs().atan2(normal).to_degrees())
+    })
+}
+
+#[test]
+fn grip_min_max_agrees_with_the_minmax_command() {
+    let (problems, grip, minmax) = random_problems(400, 11, "min-max");
+    let (g, m) = (
+        json_lines(&run(&["grip"], &grip)),
+        json_lines(&run(&["minmax"], &minmax)),
+    );
+    assert_eq!((g.len(), m.len()), (400, 400));
+    let mut seen = std::collections::BTreeMap::<String, usize>::new();
+    for ((p, g), m) in problems.iter().zip(&g).zip(&m) {
+        let max = p["max_force_n"].as_f64().unwrap();
+        let status = m["status"].as_str().unwrap_or("error");
+        let k = g["k"].as_f64();
+        match status {
+            "optimal" => {
+                let km = m["k"].as_f64().unwrap();
+                assert_eq!(g["source"], "crossing", "{p} {g} {m}");
+                if km.abs() <= max {
+                    // The same k and angles as the minmax command, to the bit.
+                    assert_eq!(k, Some(km), "{p} {g} {m}");
+                    assert_eq!(g["theta1_deg"], m["theta1_deg"], "{p}");
+                    assert_eq!(g["theta2_deg"], m["theta2_deg"], "{p}");
+                    assert_eq!(g["force_limited"], false);
+                    *seen.entry("optimal".into()).or_default() += 1;
+                } else {
+                    assert_eq!(k, Some(max.copysign(km)), "{p} {g} {m}");
+                    assert_eq!(g["force_limited"], true);
+                    *seen.entry("optimal beyond the limit".into()).or_default() += 1;
+                }
+            }
+            "unbounded" => {
+                // k at the limit, and there the angles are no better than the limit's; both
+                // fingers push there unless the pushing interval lies beyond the limit.
+                assert_eq!(g["source"], "limit", "{p} {g} {m}");
+                assert_eq!(k.map(f64::abs), Some(max), "{p} {g}");
+                assert_eq!(g["force_limited"], true);
+                let worst = g["theta1_deg"]
+                    .as_f64()
+                    .unwrap()
+                    .max(g["theta2_deg"].as_f64().unwrap());
+                assert!(
+                    worst >= m["theta_deg"].as_f64().unwrap() - 1e-9,
+                    "{p} {g} {m}"
+                );
+                let [a, b] = at(p, k.unwrap());
+                let pushing = a.0 > 0.0 && b.0 > 0.0;
+                assert_eq!(pushing, g["status"] != "pulling", "{p} {g}");
+                let kind = if pushing {
+                    "unbounded"
+                } else {
+                    "unbounded, pulling at the limit"
+                };
+                *seen.entry(kind.into()).or_default() += 1;
+            }
+            "infeasible" => {
+                assert_eq!(g["source"], "infeasible", "{p} {g}");
+                assert_eq!(k, Some(0.0));
+                assert_eq!(g["status"], "pulling");
+                *seen.entry("infeasible".into()).or_default() += 1;
+            }
+            _ => {
+                assert_eq!(g["error"], m["error"], "{p}");
+                *seen.entry("error".into()).or_default() += 1;
+            }
+        }
+    }
+    println!("{seen:?}");
+    for kind in [
+        "optimal",
+        "optimal beyond the limit",
+        "unbounded",
+        "infeasible",
+    ] {
+        assert!(seen.get(kind).is_some_and(|n| *n >= 5), "{kind}: {seen:?}");
+    }
+}
+
+#[test]
+fn grip_least_squeeze_against_a_brute_force() {
+    let (problems, grip, _) = random_problems(400, 12, "least-squeeze");
+    let g = json_lines(&run(&["grip"], &grip));
+    assert_eq!(g.len(), 400);
+    let mut seen = std::collections::BTreeMap::<String, usize>::new();
+    for (p, g) in problems.iter().zip(&g) {
+        let (mu, margin, max) = (
+            p["mu"].as_f64().unwrap(),
+            p["margin_deg"].as_f64().unwrap(),
+            p["max_force_n"].as_f64().unwrap(),
+        );
+        let alpha = mu.atan().to_degrees() - margin;
+        // A k grid over the limit: 8001 even points and +-10^(e/100) from 1e-6 N.
+        let mut grid: Vec<f64> = (-4000..=4000)
+            .map(|i| max * f64::from(i) / 4000.0)
+            .collect();
+        for e in -600..=200 {
+            let m = 10f64.powf(f64::from(e) / 100.0);
+            grid.extend([m, -m]);
+        }
+        let admissible = |k: f64, slack: f64| {
+            k.abs() <= max
+                && at(p, k)
+                    .iter()
+                    .all(|(normal, angle)| *normal > 0.0 && *angle <= alpha + slack)
+        };
+        let source = g["source"].as_str().unwrap_or("error");
+        *seen.entry(source.into()).or_default() += 1;
+        if source == "error" {
+            assert!(
+                g["error"].as_str().unwrap().contains("r1 and r2"),
+                "{p} {g}"
+            );
+            continue;
+        }
+        let k = g["k"].as_f64().unwrap();
+        match source {
+            "least_squeeze" => {
+                assert!(admissible(k, 1e-7), "{p} {g}");
+                assert_eq!(g["status"], "held");
+                for &x in &grid {
+                    if admissible(x, -1e-7) {
+                        assert!(k.abs() <= x.abs() * (1.0 + 1e-12), "{p} {g}: {x}");
+                    }
+                }
+            }
+            "best_effort" => {
+                assert!(grid.iter().all(|&x| !admissible(x, -1e-7)), "{p} {g}");
+                assert!(k.abs() <= max);
+            }
+            "infeasible" => {
+                assert_eq!(k, 0.0);
+                let pushes = |x: f64| at(p, x).iter().all(|(n, _)| *n > 0.0);
+                assert!(!grid.iter().any(|&x| pushes(x)), "{p} {g}");
+            }
+            other => panic!("least squeeze reported {other}: {p} {g}"),
+        }
+    }
+    println!("{seen:?}");
+    for kind in ["least_squeeze", "best_effort", "infeasible"] {
+        assert!(seen.get(kind).is_some_and(|n| *n >= 20), "{kind}: {seen:?}");
+    }
 }
