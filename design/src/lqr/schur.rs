@@ -2,9 +2,15 @@
 //! matrix: Householder reduction to Hessenberg form, then the single-shift QR iteration with
 //! Wilkinson shifts and periodic exceptional shifts.
 //!
-//! Written here rather than taken from nalgebra because nalgebra 0.33's `Schur` has no exceptional
-//! shifts and can loop forever (cyclic and zero-diagonal tridiagonal matrices) or return NaN (the
-//! zero matrix); this one is bounded and reports failure as `None`.
+//! Written here rather than taken from nalgebra because nalgebra 0.33's `Schur` (a real Schur form
+//! by the implicit double-shift QR iteration) has no exceptional shifts, and `Schur::new` and the
+//! matrix methods `eigenvalues` and `complex_eigenvalues` iterate without bound (they pass
+//! `max_niter = 0`, "continues indefinitely until convergence"). On some matrices it does not
+//! converge, so those calls never return: the test `nalgebra_schur_does_not_converge_on_these`
+//! shows `Schur::try_new` giving up after 100000 iterations on the 6x6 and 8x8 cyclic shifts, a
+//! 4x4 zero-diagonal tridiagonal matrix, and the zero matrix of size 3 or more (which it divides
+//! by its largest entry, 0, into NaN, so nothing ever converges). This one is bounded and reports
+//! failure as `None`.
 
 use nalgebra::DMatrix;
 use num_complex::Complex;
@@ -313,29 +319,59 @@ mod tests {
         }
     }
 
-    #[test]
-    fn matrices_that_stall_plain_francis_converge() {
-        // Zero matrix, cyclic shift, zero-diagonal tridiagonal, a companion matrix and a Jordan
-        // block: cases that hang or give NaN in nalgebra 0.33's Schur.
-        let zero = DMatrix::<f64>::zeros(6, 6);
-        let s = check(&zero);
-        assert!(s.eigenvalues().iter().all(|z| z.norm() == 0.0));
-        let mut cyc = DMatrix::<f64>::zeros(5, 5);
-        for i in 0..5 {
-            cyc[((i + 1) % 5, i)] = 1.0;
+    fn cyclic(n: usize) -> DMatrix<f64> {
+        let mut cyc = DMatrix::<f64>::zeros(n, n);
+        for i in 0..n {
+            cyc[((i + 1) % n, i)] = 1.0;
         }
-        let ev = eigenvalues_real(&cyc).unwrap();
-        for z in &ev {
-            assert!((z.norm() - 1.0).abs() < 1e-12);
-            assert!((z.powu(5) - C64::new(1.0, 0.0)).norm() < 1e-11);
-        }
-        check(&cyc);
+        cyc
+    }
+
+    fn zero_diagonal_tridiagonal() -> DMatrix<f64> {
         let mut tri = DMatrix::<f64>::zeros(4, 4);
         for i in 0..3 {
             tri[(i, i + 1)] = 0.5 + 0.03 * i as f64;
             tri[(i + 1, i)] = 0.5 + 0.03 * i as f64;
         }
-        check(&tri);
+        tri
+    }
+
+    /// The reason for this module (see its doc): with an iteration bound, nalgebra 0.33's Schur
+    /// gives up on these; without one (`Schur::new`, `eigenvalues`) it would never return.
+    #[test]
+    fn nalgebra_schur_does_not_converge_on_these() {
+        let stalls = [
+            ("zero 3x3", DMatrix::<f64>::zeros(3, 3)),
+            ("zero 6x6", DMatrix::<f64>::zeros(6, 6)),
+            ("cyclic 6x6", cyclic(6)),
+            ("cyclic 8x8", cyclic(8)),
+            ("zero-diagonal tridiagonal 4x4", zero_diagonal_tridiagonal()),
+        ];
+        for (name, a) in stalls {
+            let theirs = nalgebra::Schur::try_new(a.clone(), f64::EPSILON, 100_000);
+            assert!(theirs.is_none(), "{name}: nalgebra's Schur converges now");
+            check(&a);
+        }
+    }
+
+    #[test]
+    fn matrices_that_stall_plain_francis_converge() {
+        // The zero matrix, cyclic shifts and a zero-diagonal tridiagonal matrix (nalgebra's
+        // Schur does not converge on the 6x6 and 8x8 cyclic shifts and on this tridiagonal
+        // matrix, see above; it does on the 5x5 shift), a companion matrix and a Jordan block.
+        let zero = DMatrix::<f64>::zeros(6, 6);
+        let s = check(&zero);
+        assert!(s.eigenvalues().iter().all(|z| z.norm() == 0.0));
+        for n in [5, 6, 8] {
+            let cyc = cyclic(n);
+            let ev = eigenvalues_real(&cyc).unwrap();
+            for z in &ev {
+                assert!((z.norm() - 1.0).abs() < 1e-12);
+                assert!((z.powu(n as u32) - C64::new(1.0, 0.0)).norm() < 1e-11);
+            }
+            check(&cyc);
+        }
+        check(&zero_diagonal_tridiagonal());
         let mut comp = DMatrix::<f64>::zeros(11, 11);
         for i in 1..11 {
             comp[(i, i - 1)] = 1.0;
