@@ -516,7 +516,8 @@ mod tests {
                 theta_limit_rad,
             } => {
                 assert_eq!(direction, Direction::Negative);
-                assert!(theta_limit_rad.abs() < 1e-15);
+                // Exactly 0: the contact line's tangential rate is snapped to 0 (Line::new).
+                assert_eq!(theta_limit_rad, 0.0);
             }
             other => panic!("{other:?}"),
         }
@@ -653,9 +654,11 @@ mod tests {
         let mut r = [a.unwrap(), b.unwrap()];
         r.sort_by(f64::total_cmp);
         assert_eq!(r, [1.0, 2.0]);
-        // Tiny leading coefficient: the stable form keeps the ordinary root accurate.
+        // Tiny leading coefficient: the stable form keeps the ordinary root exact (q0 / q, with
+        // q = -1), the other one is q / q2.
         let [a, b] = quadratic_roots(1e-20_f64, 1.0, -1.0);
-        assert!((b.unwrap() - 1.0).abs() < 1e-12 || (a.unwrap() - 1.0).abs() < 1e-12);
+        assert_eq!(b, Some(1.0));
+        assert!(a.unwrap() < -9.9e19);
     }
 
     #[test]

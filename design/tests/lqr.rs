@@ -808,11 +808,12 @@ fn not_stabilizable_names_the_eigenvalue() {
     let e = lqr::solve(&p).unwrap_err();
     match &e {
         LqrError::NotStabilizable { eigenvalue, .. } => {
-            assert!(eigenvalue.re.abs() < 1e-12 && (eigenvalue.im.abs() - 2.0).abs() < 1e-12);
+            // The first of the pair in the sorted spectrum (by real, then imaginary part).
+            assert!(eigenvalue.re.abs() < 1e-12 && (eigenvalue.im + 2.0).abs() < 1e-12);
         }
         other => panic!("{other:?}"),
     }
-    assert!(one_line(&e).contains("eigenvalue 0-2i of a") || one_line(&e).contains("0+2i"));
+    assert!(one_line(&e).contains("eigenvalue 0-2i of a (Re >= 0) is uncontrollable"));
     // Discrete: the mode at 1.2 is outside the unit circle and uncontrollable, while the
     // uncontrollable mode at 0.5 is stable and allowed.
     let p = LqrProblem::discrete(
@@ -1159,24 +1160,14 @@ proptest! {
         if code == 0 {
             prop_assert!(err.is_empty());
             let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-            // The problem as the CLI saw it: the request text parsed back by serde_json (whose
-            // float parsing, without the `float_roundtrip` feature, can be an ulp off the
-            // printed value, so parse rather than reuse the generated numbers).
-            let sent: serde_json::Value = serde_json::from_str(&req.to_string()).unwrap();
-            let p = LqrProblem {
-                a: json_matrix(&sent["a"]),
-                b: json_matrix(&sent["b"]),
-                q: json_matrix(&sent["q"]),
-                r: json_matrix(&sent["r"]),
-                n: Some(json_matrix(&sent["n"])),
-                discrete,
-            };
+            // serde_json prints and parses f64 exactly (the workspace enables its
+            // `float_roundtrip` feature): the CLI solved the generated numbers, and its answer
+            // is the library's to the bit.
+            let m = |x: &Vec<Vec<f64>>| DMatrix::from_fn(x.len(), x[0].len(), |i, j| x[i][j]);
+            let p = LqrProblem { a: m(&a), b: m(&b), q: m(&q), r: m(&r), n: Some(m(&n)), discrete };
             let sol = lqr::solve(&p).unwrap();
-            let close = |x: &DMatrix<f64>, y: &DMatrix<f64>| {
-                x.shape() == y.shape() && (x - y).norm() <= 1e-14 * y.norm().max(1e-300)
-            };
-            prop_assert!(close(&json_matrix(&v["k"]), &sol.k));
-            prop_assert!(close(&json_matrix(&v["s"]), &sol.s));
+            prop_assert_eq!(json_matrix(&v["k"]), sol.k.clone());
+            prop_assert_eq!(json_matrix(&v["s"]), sol.s.clone());
             if discrete { check_discrete(&p, &sol) } else { check_continuous(&p, &sol) }
         } else {
             prop_assert!(out.is_empty());
