@@ -30,8 +30,16 @@
 //! either a cut point, a finite end of `F`, or `k -> +-infinity`. At a finite end of `F` some
 //! `c_i + k d_i -> 0+` and `theta_i -> 90 degrees`, while every interior point has both angles
 //! below 90 degrees: a finite end is never the minimum. (The one exception is an end where the
-//! whole force `P_i` vanishes; then `a_i + k b_i` and `c_i + k d_i` share their root, `s_i` is
-//! constant on `F`, and the plateau rule below applies.) A zero `z_i` is the minimum only when the
+//! whole force `P_i` vanishes; then `a_i + k b_i` and `c_i + k d_i` share their root and `s_i` is
+//! constant on `F`. When the other angle is constant too, the plateau rule below applies. When it
+//! falls towards that end below `theta_i`'s constant, the infimum is approached only at the end,
+//! which is not in `F`: there finger i's force has vanished, it does not push (90 degrees, see
+//! [`crate::friction`]). The infimum is then not attained, and the search does not chase the
+//! vanishing force: it reports the best crossing inside `F` or the probe below, above the
+//! infimum. This takes one finger's force exactly along the contact line, `F_i = -k_v dir_i`, for
+//! instance a finger with no equilibrating force; a force off the line by any amount has a
+//! crossing near `k_v` instead, at which that finger's force is as small.
+//! `a_vanishing_end_is_not_chased` below pins the case.) A zero `z_i` is the minimum only when the
 //! other angle is not larger there; if it is smaller, `theta_i` alone is the maximum and has its
 //! minimum 0 there, so both are 0: a crossing. Hence the infimum is attained at a crossing of
 //! eq 12 (where both angles are equal) or is only approached as `|k| -> infinity`, where
@@ -115,7 +123,8 @@ impl<T: Real> Line<T> {
         self.c + k * self.d
     }
 
-    /// Cosine of the friction angle at k (`-1` for a zero force, which cannot be a grip).
+    /// Cosine of the friction angle at k: 0 (90 degrees) for a vanished force, as
+    /// [`crate::friction`] defines it.
     #[inline]
     pub fn cos(&self, k: T) -> T {
         let t = self.a + k * self.b;
@@ -124,7 +133,7 @@ impl<T: Real> Line<T> {
         if len > T::zero() {
             n / len
         } else {
-            -T::one()
+            T::zero()
         }
     }
 
@@ -132,7 +141,7 @@ impl<T: Real> Line<T> {
     #[inline]
     pub fn limit_angle(&self, positive: bool) -> T {
         let d = if positive { self.d } else { -self.d };
-        self.b.abs().atan2_native(d)
+        angle_rad(self.b, d)
     }
 }
 
@@ -400,7 +409,8 @@ pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
 /// With `|t| = |P| sin theta` and `n = |P| cos theta` for theta in [0, pi]:
 /// `|t| / (|t| + n)` for `n >= 0` (0 to 1 as theta goes from 0 to 90 degrees) and
 /// `2 - |t| / (|t| - n)` for `n < 0` (1 to 2 as theta goes on to 180 degrees). Both pieces are
-/// strictly increasing in theta and meet at 1. A zero force gets 2, the worst.
+/// strictly increasing in theta and meet at 1. A vanished force gets 1, the value of 90 degrees,
+/// as [`crate::friction`] defines its angle.
 ///
 /// ```
 /// use grasp_core::minmax::pseudo_angle;
@@ -410,6 +420,7 @@ pub fn solve_lines<T: Real>(lines: &[Line<T>; 2]) -> MinMax<T> {
 /// assert!(a < b && b < c);
 /// assert_eq!(b, 0.5);
 /// assert_eq!(c, 1.5);
+/// assert_eq!(pseudo_angle(0.0_f64, 0.0), 1.0); // a vanished force: 90 degrees
 /// ```
 #[inline]
 pub fn pseudo_angle<T: Real>(t_abs: T, n: T) -> T {
@@ -419,7 +430,7 @@ pub fn pseudo_angle<T: Real>(t_abs: T, n: T) -> T {
         if d > zero {
             t_abs / d
         } else {
-            T::TWO
+            T::one()
         }
     } else {
         T::TWO - t_abs / (t_abs - n)
@@ -505,7 +516,8 @@ mod tests {
                 theta_limit_rad,
             } => {
                 assert_eq!(direction, Direction::Negative);
-                assert!(theta_limit_rad.abs() < 1e-15);
+                // Exactly 0: the contact line's tangential rate is snapped to 0 (Line::new).
+                assert_eq!(theta_limit_rad, 0.0);
             }
             other => panic!("{other:?}"),
         }
@@ -573,6 +585,66 @@ mod tests {
     }
 
     #[test]
+    fn a_vanished_force_reads_90_degrees_in_every_measure() {
+        // Finger 1's force vanishes at k = -1: P1 = (1, 0) + k (1, 0).
+        let l = Line::<f64> {
+            a: 1.0,
+            b: 1.0,
+            c: 0.0,
+            d: 0.0,
+        };
+        let v = Line::<f64> {
+            a: 0.0,
+            b: 0.0,
+            c: 0.0,
+            d: 0.0,
+        };
+        for (line, k) in [(l, -1.0), (v, 0.0), (v, 3.0)] {
+            assert_eq!(line.angle(k), core::f64::consts::FRAC_PI_2);
+            assert_eq!(line.cos(k), 0.0);
+            assert_eq!(line.key(k), 1.0);
+            // The same values as a purely tangential force (n.P = 0, t.P != 0).
+            let tangential = Line { a: 2.0, ..line };
+            assert_eq!(tangential.angle(k), line.angle(k));
+            assert_eq!(tangential.cos(k), line.cos(k));
+            assert_eq!(tangential.key(k), line.key(k));
+        }
+        // Ordering: below every pulling force, above every pushing one.
+        assert!(pseudo_angle(0.0_f64, 0.0) > pseudo_angle(1.0, 1e-10));
+        assert!(pseudo_angle(0.0_f64, 0.0) < pseudo_angle(1.0, -1e-10));
+    }
+
+    #[test]
+    fn a_vanishing_end_is_not_chased() {
+        // Found by the least-squeeze brute force: finger 1 has no equilibrating force, so P1 = k u
+        // pushes for k < 0 at 0 degrees and vanishes at k = 0; finger 2's angle falls towards
+        // k = 0, where it is 0. The infimum, 0, is approached only as k -> 0-, where finger 1
+        // stops pushing: not attained. The search reports its probe (1 N inside the end).
+        let r: [[f64; 2]; 2] = [[0.01, 0.0], [-0.01, 0.0]];
+        let n = [[-1.0, 0.0], [0.9907141808447217, 0.13596106749055734]];
+        let f = [[0.0, 0.0], [0.19814283616894435, 0.02719221349811147]];
+        match solve(r, n, f).unwrap() {
+            MinMax::Optimal { k, thetas_rad, .. } => {
+                assert_eq!(k, -1.0);
+                assert_eq!(thetas_rad[0], 0.0);
+                assert!((thetas_rad[1] - 0.11369206690055085).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        let l = lines_from_geometry(r, n, f).unwrap();
+        let near = objective(&l, -1e-9).0;
+        assert!(near < 1e-9 && l[0].normal(-1e-9) > 0.0, "{near}");
+        // Off the line by 1e-9 N: an ordinary crossing near the end, with a tiny finger-1 force.
+        let f = [[0.0, 1e-9], f[1]];
+        match solve(r, n, f).unwrap() {
+            MinMax::Optimal { k, theta_rad, .. } => {
+                assert!(k < 0.0 && k > -1e-4 && theta_rad < 1e-4, "{k} {theta_rad}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
     fn quadratic_degenerate_forms() {
         assert_eq!(quadratic_roots(0.0, 0.0, 1.0), [None, None]);
         assert_eq!(quadratic_roots(0.0, 2.0, -4.0), [Some(2.0), None]);
@@ -582,9 +654,11 @@ mod tests {
         let mut r = [a.unwrap(), b.unwrap()];
         r.sort_by(f64::total_cmp);
         assert_eq!(r, [1.0, 2.0]);
-        // Tiny leading coefficient: the stable form keeps the ordinary root accurate.
+        // Tiny leading coefficient: the stable form keeps the ordinary root exact (q0 / q, with
+        // q = -1), the other one is q / q2.
         let [a, b] = quadratic_roots(1e-20_f64, 1.0, -1.0);
-        assert!((b.unwrap() - 1.0).abs() < 1e-12 || (a.unwrap() - 1.0).abs() < 1e-12);
+        assert_eq!(b, Some(1.0));
+        assert!(a.unwrap() < -9.9e19);
     }
 
     #[test]

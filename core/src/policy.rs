@@ -11,8 +11,15 @@
 //!   is two half-lines), so the admissible set is an interval, intersected with
 //!   `|k| <= max_grip_force`; the answer is its point nearest to 0. When the interval is empty the
 //!   best available command is the min-max k restricted to the force limit (the objective is
-//!   quasi-convex, so the restricted optimum is the clamp of the unrestricted one), reported as
-//!   [`KSource::BestEffort`] and, by the angles it gives, as slip risk.
+//!   quasi-convex, so the restricted optimum is the clamp of the unrestricted one; the one
+//!   exception is an infimum at a vanishing force, not attained, see [`crate::minmax`]), reported as
+//!   [`KSource::BestEffort`]; its status follows from the angles it gives against the friction
+//!   cone `atan(mu)` (without the margin): [`GripStatus::SlipRisk`] when a force leaves the cone,
+//!   [`GripStatus::Held`] when only the margin is lost. The same fallback answers when the
+//!   margin leaves no cone (`margin >= atan(mu)`), and when the admissible set has no point
+//!   nearest to zero: its end towards zero is a k where a fingertip force vanishes (a vanished
+//!   force does not push, see [`crate::friction`]), so the set is open there; a zero wrench is
+//!   the common case.
 //! * [`GripPolicy::None`]: no internal force (LQR alone), for comparison.
 //!
 //! **Default: [`GripPolicy::LeastSqueeze`].** On random grasps the exact min-max is unbounded in
@@ -25,8 +32,8 @@
 //! fragile object, and falls back to the min-max when the margin cannot be met.
 //! The paper scenario runs the exact min-max, as the paper does.
 
-use crate::minmax::{crossings, feasible_interval, search, Line, Search};
-use crate::real::{max, min, Real};
+use crate::minmax::{crossings, search, Line, Search};
+use crate::real::{is_positive, max, min, Real};
 
 /// How k is chosen. In scenario files and on command lines: `none`, `paper-rule`, `min-max`,
 /// `least-squeeze` (features `serde` and `clap`).
@@ -46,7 +53,8 @@ pub enum GripPolicy {
     LeastSqueeze,
 }
 
-/// Physical limits of the grip.
+/// Physical limits of the grip. Build them with [`GripLimits::new`], which refuses values that
+/// would make the policies compute with NaN; a struct literal is taken as given.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GripLimits<T> {
     /// Coulomb friction coefficient.
@@ -55,6 +63,85 @@ pub struct GripLimits<T> {
     pub margin_rad: T,
     /// The largest internal force magnitude |k| a policy may command, N.
     pub max_grip_force_n: T,
+}
+
+/// Which grip limit was refused, and why.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LimitsError {
+    /// `mu` is NaN, infinite, or not greater than zero.
+    Mu,
+    /// `margin_rad` is NaN, infinite, or negative.
+    Margin,
+    /// `max_grip_force_n` is NaN, infinite, or not greater than zero.
+    MaxGripForce,
+}
+
+impl LimitsError {
+    /// The name of the refused field of [`GripLimits`].
+    pub const fn field(self) -> &'static str {
+        match self {
+            Self::Mu => "mu",
+            Self::Margin => "margin_rad",
+            Self::MaxGripForce => "max_grip_force_n",
+        }
+    }
+
+    /// What the field must be.
+    pub const fn requirement(self) -> &'static str {
+        match self {
+            Self::Mu | Self::MaxGripForce => "must be a finite number greater than zero",
+            Self::Margin => "must be a finite number >= 0",
+        }
+    }
+}
+
+impl core::fmt::Display for LimitsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}: {}", self.field(), self.requirement())
+    }
+}
+
+impl core::error::Error for LimitsError {}
+
+impl<T: Real> GripLimits<T> {
+    /// Checked limits: `mu` finite and greater than zero, `margin_rad` finite and not negative
+    /// (a margin of `atan(mu)` or more is allowed: it leaves no cone, and the least squeeze falls
+    /// back to the min-max), `max_grip_force_n` finite and greater than zero.
+    ///
+    /// ```
+    /// use grasp_core::policy::{GripLimits, LimitsError};
+    /// assert!(GripLimits::new(0.5_f64, 0.03, 20.0).is_ok());
+    /// assert_eq!(GripLimits::new(0.5_f64, f64::NAN, 20.0), Err(LimitsError::Margin));
+    /// assert_eq!(
+    ///     GripLimits::new(0.5_f64, 0.03, f64::INFINITY).unwrap_err().to_string(),
+    ///     "max_grip_force_n: must be a finite number greater than zero"
+    /// );
+    /// ```
+    pub fn new(mu: T, margin_rad: T, max_grip_force_n: T) -> Result<Self, LimitsError> {
+        let limits = Self {
+            mu,
+            margin_rad,
+            max_grip_force_n,
+        };
+        limits.check()?;
+        Ok(limits)
+    }
+
+    /// The checks of [`GripLimits::new`], for limits built as a struct literal; the first field
+    /// that fails, in the order mu, margin, force limit.
+    pub fn check(&self) -> Result<(), LimitsError> {
+        let zero = T::zero();
+        if !(self.mu.is_finite() && self.mu > zero) {
+            return Err(LimitsError::Mu);
+        }
+        if !(self.margin_rad.is_finite() && self.margin_rad >= zero) {
+            return Err(LimitsError::Margin);
+        }
+        if !(self.max_grip_force_n.is_finite() && self.max_grip_force_n > zero) {
+            return Err(LimitsError::MaxGripForce);
+        }
+        Ok(())
+    }
 }
 
 /// Where the chosen k came from.
@@ -77,6 +164,22 @@ pub enum KSource {
     Infeasible = 6,
 }
 
+impl KSource {
+    /// The snake_case name of the variant (`"least_squeeze"`, `"best_effort"`, ...), as the
+    /// host tools print it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Zero => "zero",
+            Self::Crossing => "crossing",
+            Self::Limit => "limit",
+            Self::NoRoot => "no_root",
+            Self::LeastSqueeze => "least_squeeze",
+            Self::BestEffort => "best_effort",
+            Self::Infeasible => "infeasible",
+        }
+    }
+}
+
 /// What the chosen command does at the contacts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
@@ -85,8 +188,20 @@ pub enum GripStatus {
     Held = 0,
     /// Both fingers push, but a force lies outside its friction cone: the contact would slip.
     SlipRisk = 1,
-    /// A finger would have to pull (friction angle of 90 degrees or more): contact loss.
+    /// A finger would have to pull, or its force vanishes (friction angle of 90 degrees or more,
+    /// see [`crate::friction`]): contact loss.
     Pulling = 2,
+}
+
+impl GripStatus {
+    /// The snake_case name of the variant (`"held"`, `"slip_risk"`, `"pulling"`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Held => "held",
+            Self::SlipRisk => "slip_risk",
+            Self::Pulling => "pulling",
+        }
+    }
 }
 
 /// The policy's decision.
@@ -117,7 +232,8 @@ pub struct PreparedLimits<T> {
 }
 
 impl<T: Real> PreparedLimits<T> {
-    /// Computes the derived values (one arctangent and one tangent).
+    /// Computes the derived values (one arctangent and one tangent). The limits are taken as
+    /// given: check them first ([`GripLimits::new`] or [`GripLimits::check`]).
     pub fn new(limits: &GripLimits<T>) -> Self {
         let alpha = limits.mu.atan() - limits.margin_rad;
         Self {
@@ -245,9 +361,10 @@ fn least_squeeze<T: Real>(lines: &[Line<T>; 2], limits: &PreparedLimits<T>) -> (
     if let Some(tau) = limits.margin_tan {
         if let Some((lo, hi)) = margin_interval(lines, tau, limits.max_grip_force_n) {
             // The admissible set also needs both normals strictly positive; with tau > 0 the
-            // bounds imply c + k d >= 0, equal to 0 only where the force vanishes.
+            // bounds imply c + k d >= 0, equal to 0 only where the force vanishes. Checked at k
+            // itself, as the min-max search does: the ends of the feasible interval are rounded.
             let k = min(max(T::zero(), lo), hi);
-            if feasible_interval(lines).is_some_and(|f| f.contains(k)) {
+            if is_positive(lines[0].normal(k)) && is_positive(lines[1].normal(k)) {
                 return (k, KSource::LeastSqueeze);
             }
         }
@@ -316,6 +433,131 @@ mod tests {
         let sut = GripPolicy::None.decide(&antipodal(1.0), &limits());
         assert_eq!(sut.k_n, 0.0);
         assert_eq!(sut.status, GripStatus::Pulling);
+    }
+
+    #[test]
+    fn limits_refuse_non_finite_and_out_of_range_values_naming_the_field() {
+        let (nan, inf) = (f64::NAN, f64::INFINITY);
+        assert_eq!(GripLimits::new(0.5, 0.03, 20.0).unwrap().check(), Ok(()));
+        for mu in [nan, inf, -inf, 0.0, -0.5] {
+            assert_eq!(
+                GripLimits::new(mu, 0.03, 20.0),
+                Err(LimitsError::Mu),
+                "{mu}"
+            );
+        }
+        for m in [nan, inf, -inf, -1e-9] {
+            assert_eq!(
+                GripLimits::new(0.5, m, 20.0),
+                Err(LimitsError::Margin),
+                "{m}"
+            );
+        }
+        for f in [nan, inf, -inf, 0.0, -1.0] {
+            let e = GripLimits::new(0.5, 0.03, f);
+            assert_eq!(e, Err(LimitsError::MaxGripForce), "{f}");
+        }
+        // A margin of the whole cone or more is a limit, not an error: it leaves no cone.
+        let wide = GripLimits::new(0.5, 1.0, 20.0).unwrap();
+        assert_eq!(PreparedLimits::new(&wide).margin_tan, None);
+        // In f32 as well, and the first bad field is named.
+        assert_eq!(
+            GripLimits::new(f32::NAN, f32::NAN, f32::NAN),
+            Err(LimitsError::Mu)
+        );
+        assert_eq!(
+            GripLimits::new(0.5f32, 0.0, f32::INFINITY),
+            Err(LimitsError::MaxGripForce)
+        );
+        assert_eq!(
+            LimitsError::Mu.to_string(),
+            "mu: must be a finite number greater than zero"
+        );
+        assert_eq!(
+            LimitsError::Margin.to_string(),
+            "margin_rad: must be a finite number >= 0"
+        );
+        // A literal with a NaN field is what `check` is for.
+        let bad = GripLimits {
+            max_grip_force_n: nan,
+            ..limits()
+        };
+        assert_eq!(bad.check(), Err(LimitsError::MaxGripForce));
+    }
+
+    #[test]
+    fn enum_names_are_the_snake_case_variant_names() {
+        let sources = [
+            (KSource::Zero, "zero"),
+            (KSource::Crossing, "crossing"),
+            (KSource::Limit, "limit"),
+            (KSource::NoRoot, "no_root"),
+            (KSource::LeastSqueeze, "least_squeeze"),
+            (KSource::BestEffort, "best_effort"),
+            (KSource::Infeasible, "infeasible"),
+        ];
+        for (i, (s, name)) in sources.iter().enumerate() {
+            assert_eq!(s.name(), *name);
+            assert_eq!(*s as usize, i);
+        }
+        let statuses = [
+            (GripStatus::Held, "held"),
+            (GripStatus::SlipRisk, "slip_risk"),
+            (GripStatus::Pulling, "pulling"),
+        ];
+        for (i, (s, name)) in statuses.iter().enumerate() {
+            assert_eq!(s.name(), *name);
+            assert_eq!(*s as usize, i);
+        }
+    }
+
+    #[test]
+    fn least_squeeze_on_a_zero_wrench_falls_back_to_the_min_max() {
+        // Nothing to hold: every squeeze k < 0 meets the margin, k = 0 is where both forces
+        // vanish (no push), so the admissible set has no least |k|. The fallback is the min-max
+        // plateau point (1 N of squeeze), inside the cones.
+        let lines = lines_from_geometry(
+            [[0.0, 0.05], [0.0, -0.05]],
+            [[0.0, -1.0], [0.0, 1.0]],
+            [[0.0, 0.0], [0.0, 0.0]],
+        )
+        .unwrap();
+        let sut = GripPolicy::LeastSqueeze.decide(&lines, &limits());
+        assert_eq!(sut.source, KSource::BestEffort);
+        assert_eq!(sut.k_n, -1.0);
+        assert_eq!(sut.status, GripStatus::Held);
+        assert_eq!(sut.theta_rad, [0.0, 0.0]);
+        // No internal force: both forces vanish, 90 degrees, contact loss.
+        let none = GripPolicy::None.decide(&lines, &limits());
+        assert_eq!(none.theta_rad, [core::f64::consts::FRAC_PI_2; 2]);
+        assert_eq!(none.status, GripStatus::Pulling);
+    }
+
+    #[test]
+    fn paper_rule_prefers_a_vanished_force_to_a_pulling_one() {
+        // Crossings at k = -1 and k = 1. At k = -1 finger 1's force vanishes and finger 2 pulls
+        // (cos -1); at k = 1 finger 1's force is tangential and finger 2's vanishes, both at
+        // 90 degrees (cos 0), no pull: the better of the two. (Were a vanished force scored as
+        // the worst angle, both would tie at -1 and the first root, -1, would be taken.)
+        let lines = [
+            Line {
+                a: 1.0,
+                b: 1.0,
+                c: 0.0,
+                d: 0.0,
+            },
+            Line {
+                a: 0.0,
+                b: 0.0,
+                c: -1.0,
+                d: 1.0,
+            },
+        ];
+        let sut = GripPolicy::PaperRule.decide(&lines, &limits());
+        assert_eq!(sut.source, KSource::Crossing);
+        assert_eq!(sut.k_n, 1.0);
+        assert_eq!(sut.status, GripStatus::Pulling);
+        assert_eq!(sut.theta_rad, [core::f64::consts::FRAC_PI_2; 2]);
     }
 
     #[test]

@@ -12,6 +12,7 @@ grasp-design: host tool of the planar grasp controller
 
 USAGE:
   grasp-design lqr                     one LQR problem, JSON on stdin
+  grasp-design grip                    grip policies (internal force k), JSON lines on stdin
   grasp-design minmax                  friction-angle min-max problems, JSON lines on stdin
   grasp-design gains SCENARIO [--out FILE | --rust]
                                        the gain of a scenario file: JSON, a gains file, or
@@ -33,6 +34,17 @@ minmax
           P1 = f1 + k u, P2 = f2 - k u, u = (r1 - r2)/|r1 - r2|, theta_deg = max(theta1, theta2).
           Unbounded: k is null, theta_deg is the limit as |k| -> infinity.
           A bad line gets {\"error\":\"...\"} and the rest is still processed.
+
+grip
+  stdin, one problem a line: the six vectors of minmax, and
+          \"mu\":.., \"margin_deg\":.., \"max_force_n\":.., \"policy\":\"none\"|\"paper-rule\"|\"min-max\"|\"least-squeeze\"
+          friction coefficient, least-squeeze margin below the cone atan(mu) in degrees,
+          force limit |k| <= max_force_n, grip policy.
+  stdout, one answer a line:
+          {\"k\":..,\"theta1_deg\":..,\"theta2_deg\":..,\"source\":\"..\",\"status\":\"..\",\"force_limited\":..}
+          source: zero, crossing, limit, no_root, least_squeeze, best_effort, infeasible;
+          status: held, slip_risk, pulling (against the cone atan(mu), without the margin).
+          A bad line gets {\"error\":\"...\"} naming the field, and the rest is still processed.
 
 gains SCENARIO
   Designs and verifies the scenario's gain (continuous or discrete LQR as the file says) and
@@ -57,6 +69,11 @@ fn main() -> ExitCode {
             0
         }
         Some("lqr") => cli_lqr::run(
+            &mut io::stdin().lock(),
+            &mut io::stdout(),
+            &mut io::stderr(),
+        ),
+        Some("grip") => grasp_design::cli_grip::run(
             &mut io::stdin().lock(),
             &mut io::stdout(),
             &mut io::stderr(),
