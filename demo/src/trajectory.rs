@@ -31,8 +31,8 @@ pub fn settling_time_s(rows: &[TrajectoryRow], initial: [f64; 6], target: [f64; 
     }
 }
 
-/// The largest friction angle commanded over the run, degrees (NaN angles of a vanished force
-/// are skipped).
+/// The largest friction angle commanded over the run, degrees (non-finite values, which the
+/// controller never sends, are skipped).
 pub fn max_friction_angle_deg(rows: &[TrajectoryRow]) -> f64 {
     rows.iter()
         .flat_map(|r| r.theta_deg())

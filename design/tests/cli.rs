@@ -109,6 +109,69 @@ fn gains_json_matches_the_notes_reference() {
     assert_eq!(v["design"], "continuous");
 }
 
+/// `gains --out` writes the gains file rt-loop runs on: the verified gain of the JSON output, the
+/// poles, and the scenario's design digest, which `grasp_config::gains::resolve` accepts for the
+/// scenario and refuses for a changed one.
+#[test]
+fn gains_out_writes_a_gains_file_that_resolves_for_its_scenario_only() {
+    let dir = std::env::temp_dir().join(format!("grasp-design-out-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = root().join("scenarios/paper.toml");
+    let file = dir.join("paper.gains.json");
+    let out = run(
+        &[
+            "gains",
+            path.to_str().unwrap(),
+            "--out",
+            file.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.stdout.is_empty());
+    let json = run(&["gains", path.to_str().unwrap()], "");
+    let v: Value = serde_json::from_slice(&json.stdout).unwrap();
+    let g: grasp_config::GainsFile =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    for (i, row) in g.gain.iter().enumerate() {
+        for (j, k) in row.iter().enumerate() {
+            assert_eq!(*k, v["k"][i][j].as_f64().unwrap());
+        }
+    }
+    assert_eq!(g.design_digest, v["design_digest"]);
+    assert_eq!(g.poles.len(), 6);
+    assert!(g.poles.iter().all(|p| p[0] < 0.0));
+    assert!(g.residual < 1e-10);
+    let s = grasp_config::Scenario::load(&path).unwrap();
+    let (gain, _) = grasp_config::gains::resolve(&s, &path, Some(&file), &[]).unwrap();
+    assert_eq!(gain, g.gain);
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("[15.0, 12.0, 0.3881]", "[15.0, 12.0, 0.4]");
+    let changed = grasp_config::Scenario::parse(&text).unwrap();
+    assert!(grasp_config::gains::resolve(&changed, &path, Some(&file), &[]).is_err());
+    // --out and --rust exclude each other; --out needs a value.
+    let both = run(
+        &[
+            "gains",
+            path.to_str().unwrap(),
+            "--rust",
+            "--out",
+            file.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert_eq!(both.status.code(), Some(2));
+    let bare = run(&["gains", path.to_str().unwrap(), "--out"], "");
+    assert_eq!(bare.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bare.stderr).contains("--out needs a file name"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn gains_on_a_bad_file_names_the_field() {
     let dir = std::env::temp_dir().join(format!("grasp-design-cli-{}", std::process::id()));

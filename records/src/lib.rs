@@ -40,8 +40,8 @@ mod bit {
 }
 
 /// One control period of a run, as plant-sim recorded it: the state at the start of the
-/// period, the command applied over it, and what the contacts did. Angles in degrees (NaN where
-/// a fingertip force vanishes), forces in the base frame.
+/// period, the command applied over it, and what the contacts did. Angles in degrees (90 where
+/// a fingertip force vanishes: `grasp_core::friction`), forces in the base frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryRow {
     /// Simulated time, s.
