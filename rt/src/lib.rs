@@ -2,9 +2,11 @@
 //!
 //! * [`setup`]: memory locking, CPU pinning, SCHED_FIFO, the monotonic clock, absolute-deadline
 //!   sleeps and the termination flag for SIGINT, SIGTERM and SIGHUP.
+//! * [`clock`]: sleeping until an absolute CLOCK_MONOTONIC deadline, integer nanoseconds.
 //! * [`event_log`]: a bounded record of a loop's events, written from inside the loop without
 //!   allocating and read after it.
 
+pub mod clock;
 pub mod event_log;
 pub mod setup;
 
