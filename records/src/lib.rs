@@ -32,7 +32,9 @@ mod bit {
         match u8::deserialize(d)? {
             0 => Ok(false),
             1 => Ok(true),
-            n => Err(serde::de::Error::custom(format!("expected 0 or 1, found {n}"))),
+            n => Err(serde::de::Error::custom(format!(
+                "expected 0 or 1, found {n}"
+            ))),
         }
     }
 }
@@ -219,10 +221,12 @@ impl std::error::Error for RecordError {
 pub struct TrajectoryWriter {
     path: PathBuf,
     w: csv::Writer<BufWriter<File>>,
+    rows: u64,
 }
 
 impl TrajectoryWriter {
-    /// Creates (truncates) the file; the header is written with the first row.
+    /// Creates (truncates) the file; the header is written with the first row (or by
+    /// [`Self::finish`] when there is none).
     pub fn create(path: &Path) -> Result<Self, RecordError> {
         let f = File::create(path).map_err(|source| RecordError::Io {
             path: path.to_path_buf(),
@@ -231,6 +235,7 @@ impl TrajectoryWriter {
         Ok(Self {
             path: path.to_path_buf(),
             w: csv::Writer::from_writer(BufWriter::with_capacity(1 << 16, f)),
+            rows: 0,
         })
     }
 
@@ -239,16 +244,45 @@ impl TrajectoryWriter {
         self.w.serialize(row).map_err(|source| RecordError::Csv {
             path: self.path.clone(),
             source,
-        })
+        })?;
+        self.rows += 1;
+        Ok(())
     }
 
-    /// Flushes everything to the file.
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Flushes everything to the file. A file without rows still gets its header line, so
+    /// that every reader finds the columns.
     pub fn finish(mut self) -> Result<(), RecordError> {
+        if self.rows == 0 {
+            trajectory_header()
+                .and_then(|header| self.w.write_record(&header))
+                .map_err(|source| RecordError::Csv {
+                    path: self.path.clone(),
+                    source,
+                })?;
+        }
         self.w.flush().map_err(|source| RecordError::Io {
             path: self.path.clone(),
             source,
         })
     }
+}
+
+/// The column names of trajectory.csv, from the fields of [`TrajectoryRow`] (as the csv crate
+/// writes them with the first row).
+pub fn trajectory_header() -> Result<csv::StringRecord, csv::Error> {
+    let mut probe = csv::Writer::from_writer(Vec::new());
+    probe.serialize(TrajectoryRow::default())?;
+    let bytes = probe
+        .into_inner()
+        .map_err(|e| csv::Error::from(e.into_error()))?;
+    csv::Reader::from_reader(bytes.as_slice())
+        .headers()
+        .cloned()
 }
 
 /// Reads a whole trajectory.csv.
@@ -357,7 +391,8 @@ pub struct FaultsRecord {
     pub specs: Vec<String>,
     /// What was injected.
     pub injected: FaultCounts,
-    /// Delayed samples not sent because the run ended first.
+    /// Delays not injected because the queue of held-back samples was full (those samples
+    /// went out at once).
     pub delay_skipped: u64,
 }
 
@@ -381,9 +416,9 @@ pub struct ControllerHealth {
     pub losses: u64,
     /// Times a controller came back.
     pub returns: u64,
-    /// Recoveries from a command timeout.
+    /// Command timeouts and controller losses that ended with a valid command.
     pub recoveries: u64,
-    /// Longest time to recover from a command timeout, ms.
+    /// Longest time from a command timeout or controller loss to the next valid command, ms.
     pub max_recover_ms: f64,
 }
 
@@ -402,9 +437,10 @@ pub struct PlantSummary {
     pub late_commands: u64,
     /// Command timeouts (no command for `command_timeout_periods`).
     pub command_timeouts: u64,
-    /// Commands that answered an older sample than the last one sent.
+    /// Commands that answered another sample than the one waited for (not safe holds),
+    /// dropped.
     pub stale_commands: u64,
-    /// Transitions of a contact from sticking to slipping.
+    /// Periods in which a contact slipped at some sub-step, both contacts.
     pub slip_events: u64,
     /// Transitions of a contact from touching to not touching.
     pub contact_losses: u64,
@@ -412,17 +448,19 @@ pub struct PlantSummary {
     pub saturations: u64,
     /// Sensor sample sent to command received, measured by the plant, us.
     pub latency_us: Quantiles,
-    /// Real time: periods that began after their deadline had passed.
+    /// Real time: periods whose sensor sample went out a whole period or more after its
+    /// deadline.
     pub deadline_misses: u64,
     /// Injected faults.
     pub faults: FaultsRecord,
     /// Refused commands.
     pub refused_commands: RefusedCommands,
-    /// Commands carrying the safe-hold flag.
+    /// Safe-hold commands applied as the answer to their sample.
     pub hold_commands: u64,
-    /// Safe-hold heartbeats applied.
+    /// Real time: safe-hold heartbeats (naming an older sample) received; applied when no
+    /// answer came by the deadline.
     pub heartbeat_holds: u64,
-    /// Heartbeats not applied (lock-step, or a fresh answer was there).
+    /// Lock-step: safe-hold heartbeats not applied (the answer to the sample follows).
     pub ignored_heartbeats: u64,
     /// Answers to a sample already answered.
     pub repeat_answers: u64,
@@ -685,4 +723,258 @@ pub struct Summary {
     pub unoptimized: RunFigures,
     /// The figure files written.
     pub figures: Vec<PathBuf>,
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    /// A scratch file path, unique to this process and test.
+    fn scratch(name: &str) -> PathBuf {
+        std::env::temp_dir().join(format!("grasp-records-{}-{name}", std::process::id()))
+    }
+
+    /// The columns grasp-demo's and the fault tests' readers look up by name.
+    const READERS_COLUMNS: [&str; 32] = [
+        "t_s",
+        "x_m",
+        "vx_m_s",
+        "y_m",
+        "vy_m_s",
+        "phi_rad",
+        "omega_rad_s",
+        "f1x_n",
+        "f1y_n",
+        "f2x_n",
+        "f2y_n",
+        "fe1x_n",
+        "fe1y_n",
+        "fe2x_n",
+        "fe2y_n",
+        "k_n",
+        "theta1_before_deg",
+        "theta2_before_deg",
+        "theta1_deg",
+        "theta2_deg",
+        "grip_status",
+        "k_source",
+        "force_limited",
+        "touching1",
+        "touching2",
+        "slipping1",
+        "slipping2",
+        "applied1x_n",
+        "applied1y_n",
+        "applied2x_n",
+        "applied2y_n",
+        "late",
+    ];
+
+    fn row(i: u32) -> TrajectoryRow {
+        TrajectoryRow {
+            t_s: f64::from(i) * 1e-3,
+            x_m: 0.1 + f64::from(i),
+            omega_rad_s: -1e-300,
+            f1y_n: 1.0 / 3.0,
+            k_n: -2.5,
+            theta1_deg: f64::NAN,
+            grip_status: 2,
+            k_source: 5,
+            force_limited: i.is_multiple_of(2),
+            touching1: true,
+            slipping2: true,
+            applied2y_n: f64::INFINITY,
+            late: i == 1,
+            ..TrajectoryRow::default()
+        }
+    }
+
+    #[test]
+    fn trajectory_columns_are_the_ones_the_readers_know() {
+        let header = trajectory_header().unwrap();
+        assert_eq!(header.iter().collect::<Vec<_>>(), READERS_COLUMNS);
+    }
+
+    #[test]
+    fn trajectory_round_trips_bit_for_bit_with_booleans_as_0_and_1() {
+        let p = scratch("round-trip.csv");
+        let mut w = TrajectoryWriter::create(&p).unwrap();
+        for i in 0..3 {
+            w.write(&row(i)).unwrap();
+        }
+        assert_eq!(w.rows(), 3);
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 4);
+        assert_eq!(lines[0], READERS_COLUMNS.join(","));
+        // Booleans are 0/1 and every cell parses as an f64 (the by-name readers parse all).
+        let cells: Vec<&str> = lines[2].split(',').collect();
+        let at = |name: &str| cells[READERS_COLUMNS.iter().position(|c| *c == name).unwrap()];
+        assert_eq!(
+            (
+                at("force_limited"),
+                at("touching1"),
+                at("slipping1"),
+                at("late")
+            ),
+            ("0", "1", "0", "1")
+        );
+        assert!(cells.iter().all(|c| c.parse::<f64>().is_ok()), "{cells:?}");
+        let back = read_trajectory(&p).unwrap();
+        let _ = std::fs::remove_file(&p);
+        assert_eq!(back.len(), 3);
+        for (i, r) in back.iter().enumerate() {
+            let want = row(i as u32);
+            assert!(r.theta1_deg.is_nan());
+            let bits = |r: &TrajectoryRow| {
+                let mut v: Vec<u64> = r.state().map(f64::to_bits).to_vec();
+                v.extend(r.forces_n().map(f64::to_bits));
+                v.extend(r.applied_n().map(f64::to_bits));
+                v.push(r.k_n.to_bits());
+                v.push(r.t_s.to_bits());
+                v
+            };
+            assert_eq!(bits(r), bits(&want), "row {i}");
+            assert_eq!(
+                (r.grip_status, r.k_source, r.force_limited, r.late),
+                (
+                    want.grip_status,
+                    want.k_source,
+                    want.force_limited,
+                    want.late
+                )
+            );
+            assert_eq!(r.touching(), want.touching());
+            assert_eq!(r.slipping(), want.slipping());
+        }
+    }
+
+    #[test]
+    fn an_empty_trajectory_still_has_its_header() {
+        let p = scratch("empty.csv");
+        TrajectoryWriter::create(&p).unwrap().finish().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let back = read_trajectory(&p).unwrap();
+        let _ = std::fs::remove_file(&p);
+        assert_eq!(text, format!("{}\n", READERS_COLUMNS.join(",")));
+        assert!(back.is_empty());
+    }
+
+    #[test]
+    fn a_boolean_other_than_0_or_1_is_refused_naming_the_file() {
+        let p = scratch("bad-bit.csv");
+        let mut w = TrajectoryWriter::create(&p).unwrap();
+        w.write(&row(0)).unwrap();
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let (header, line) = text.split_once('\n').unwrap();
+        let late = READERS_COLUMNS.len() - 1;
+        let mut cells: Vec<&str> = line.trim_end().split(',').collect();
+        cells[late] = "2";
+        std::fs::write(&p, format!("{header}\n{}\n", cells.join(","))).unwrap();
+        let e = read_trajectory(&p).unwrap_err();
+        let _ = std::fs::remove_file(&p);
+        assert!(matches!(e, RecordError::Csv { .. }), "{e:?}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("bad-bit.csv") && msg.contains("expected 0 or 1"),
+            "{msg}"
+        );
+    }
+
+    fn summary() -> PlantSummary {
+        PlantSummary {
+            scenario: "paper".into(),
+            mode: TimingMode::Realtime,
+            wait: WaitMode::BusyPoll,
+            cycles: 3000,
+            late_commands: 1,
+            command_timeouts: 2,
+            stale_commands: 3,
+            slip_events: 4,
+            contact_losses: 5,
+            saturations: 6,
+            latency_us: Quantiles {
+                p50: 2.5,
+                p99: 4.0,
+                p999: 9.0,
+                max: 20.0,
+                samples: 2999,
+            },
+            deadline_misses: 7,
+            faults: FaultsRecord {
+                seed: 11,
+                specs: vec!["drop:0.01".into()],
+                injected: FaultCounts {
+                    dup: 8,
+                    ..FaultCounts::default()
+                },
+                delay_skipped: 0,
+            },
+            refused_commands: RefusedCommands {
+                non_finite: 9,
+                total: 9,
+                ..RefusedCommands::default()
+            },
+            hold_commands: 0,
+            heartbeat_holds: 0,
+            ignored_heartbeats: 0,
+            repeat_answers: 0,
+            controller: ControllerHealth {
+                losses: 1,
+                returns: 1,
+                recoveries: 1,
+                max_recover_ms: 12.5,
+            },
+            send_errors: 0,
+            events: vec![EventRecord {
+                kind: "controller_dead".into(),
+                t_ns: 10,
+                seq: 20,
+                span_ns: 0,
+            }],
+            events_total: 1,
+            peak_rss_kb: None,
+            on_command_timeout: TimeoutAction::Release,
+            command_timeout_periods: 3,
+            wakeup_lateness_us: Quantiles::default(),
+            rt: RtRecord::default(),
+        }
+    }
+
+    #[test]
+    fn plant_summary_has_the_keys_and_names_its_readers_use() {
+        let p = scratch("plant-summary.json");
+        let s = summary();
+        write_json(&p, &s).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let back: PlantSummary = read_json(&p).unwrap();
+        let _ = std::fs::remove_file(&p);
+        assert!(text.ends_with("}\n"));
+        assert_eq!(back, s);
+        assert_eq!(v["mode"], "realtime");
+        assert_eq!(v["wait"], "busy-poll");
+        assert_eq!(v["on_command_timeout"], "release");
+        assert_eq!(v.pointer("/faults/injected/dup"), Some(&8.into()));
+        assert_eq!(v.pointer("/refused_commands/non_finite"), Some(&9.into()));
+        assert_eq!(v.pointer("/controller/losses"), Some(&1.into()));
+        assert_eq!(v.pointer("/latency_us/samples"), Some(&2999.into()));
+        assert_eq!(v.pointer("/events/0/kind"), Some(&"controller_dead".into()));
+        assert_eq!(v["peak_rss_kb"], serde_json::Value::Null);
+    }
+
+    #[test]
+    fn a_summary_missing_a_key_is_refused_naming_it() {
+        let p = scratch("short-summary.json");
+        let mut v = serde_json::to_value(summary()).unwrap();
+        v.as_object_mut().unwrap().remove("late_commands");
+        std::fs::write(&p, v.to_string()).unwrap();
+        let e = read_json::<PlantSummary>(&p).unwrap_err();
+        let _ = std::fs::remove_file(&p);
+        assert!(matches!(e, RecordError::Json { .. }), "{e:?}");
+        assert!(e.to_string().contains("late_commands"), "{e}");
+    }
 }
