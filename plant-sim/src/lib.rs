@@ -10,5 +10,6 @@ pub mod contact;
 pub mod dynamics;
 pub mod faults;
 pub mod health;
+pub mod pacer;
 pub mod run;
 pub mod sensor;
