@@ -10,6 +10,7 @@ pub mod contact;
 pub mod dynamics;
 pub mod faults;
 pub mod health;
+pub mod hold;
 pub mod pacer;
 pub mod run;
 pub mod sensor;
