@@ -24,7 +24,87 @@
 
 use grasp_config::{FaultKind, FaultSpec, FaultWhen};
 
+use crate::health::EventKind;
 use crate::sensor::Rng;
+
+/// Number of fault kinds ([`FaultKind::ALL`]).
+pub const FAULT_KINDS: usize = FaultKind::ALL.len();
+
+/// The position of `kind` in [`FaultKind::ALL`] (the order of the reports).
+pub const fn kind_index(kind: FaultKind) -> usize {
+    match kind {
+        FaultKind::Drop => 0,
+        FaultKind::Nan => 1,
+        FaultKind::Duplicate => 2,
+        FaultKind::Delay => 3,
+        FaultKind::Freeze => 4,
+        FaultKind::Stuck => 5,
+    }
+}
+
+/// A count per fault kind.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultTally {
+    counts: [u64; FAULT_KINDS],
+}
+
+impl FaultTally {
+    /// The count of `kind`.
+    pub fn get(&self, kind: FaultKind) -> u64 {
+        self.counts.get(kind_index(kind)).copied().unwrap_or(0)
+    }
+
+    /// All kinds together.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().sum()
+    }
+
+    fn add(&mut self, kind: FaultKind, n: u64) {
+        if let Some(c) = self.counts.get_mut(kind_index(kind)) {
+            *c += n;
+        }
+    }
+}
+
+/// Which fault kinds have a window spec active, indexed by [`kind_index`].
+pub type ActiveWindows = [bool; FAULT_KINDS];
+
+/// The fault windows that began and ended between two periods.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WindowEdges {
+    /// Windows active now and not in the previous period.
+    pub started: ActiveWindows,
+    /// Windows active in the previous period and not now.
+    pub ended: ActiveWindows,
+}
+
+impl WindowEdges {
+    /// The edges between the windows of the previous period, `was`, and those of this one.
+    pub fn between(was: ActiveWindows, now: ActiveWindows) -> Self {
+        let mut e = Self::default();
+        for (i, (w, n)) in was.iter().zip(now.iter()).enumerate() {
+            if let (Some(s), Some(d)) = (e.started.get_mut(i), e.ended.get_mut(i)) {
+                *s = *n && !*w;
+                *d = *w && !*n;
+            }
+        }
+        e
+    }
+
+    /// The events to log, in the order of [`FaultKind::ALL`].
+    pub fn events(&self) -> impl Iterator<Item = EventKind> + '_ {
+        FaultKind::ALL.into_iter().filter_map(|k| {
+            let i = kind_index(k);
+            if self.started.get(i).copied().unwrap_or(false) {
+                Some(EventKind::FaultStart(k))
+            } else if self.ended.get(i).copied().unwrap_or(false) {
+                Some(EventKind::FaultEnd(k))
+            } else {
+                None
+            }
+        })
+    }
+}
 
 /// What happens in one period.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -62,8 +142,8 @@ impl PeriodFaults {
 pub struct Injector {
     specs: Vec<FaultSpec>,
     rng: Rng,
-    /// Periods in which each kind acted, indexed like [`FaultKind::ALL`].
-    pub injected: [u64; 6],
+    /// Periods in which each kind acted.
+    pub injected: FaultTally,
 }
 
 impl Injector {
@@ -72,7 +152,7 @@ impl Injector {
         Self {
             specs,
             rng: Rng::new(seed),
-            injected: [0; 6],
+            injected: FaultTally::default(),
         }
     }
 
@@ -88,14 +168,12 @@ impl Injector {
 
     /// The kinds whose *window* specs are active at `t_s` (for the start and end events; the
     /// probability faults act too often to log).
-    pub fn windows_at(&self, t_s: f64) -> [bool; 6] {
-        let mut on = [false; 6];
+    pub fn windows_at(&self, t_s: f64) -> ActiveWindows {
+        let mut on = [false; FAULT_KINDS];
         for spec in &self.specs {
             if spec.when.window_active(t_s) {
-                if let Some(i) = FaultKind::ALL.iter().position(|k| *k == spec.kind) {
-                    if let Some(o) = on.get_mut(i) {
-                        *o = true;
-                    }
+                if let Some(o) = on.get_mut(kind_index(spec.kind)) {
+                    *o = true;
                 }
             }
         }
@@ -128,10 +206,33 @@ impl Injector {
                 FaultKind::Stuck => f.stuck = true,
             }
         }
-        for (count, kind) in self.injected.iter_mut().zip(FaultKind::ALL) {
-            *count += u64::from(f.has(kind));
+        for kind in FaultKind::ALL {
+            self.injected.add(kind, u64::from(f.has(kind)));
         }
         f
+    }
+}
+
+/// The actuators under the `stuck` fault: over a stuck window they keep the force they applied
+/// in the period before it, whatever is commanded (a `release` on command timeout does not
+/// free them either).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Actuators {
+    stuck: bool,
+    stuck_n: [f64; 4],
+    last_n: [f64; 4],
+}
+
+impl Actuators {
+    /// The force applied over this period, N, for the `commanded` one.
+    pub fn apply(&mut self, stuck: bool, commanded_n: [f64; 4]) -> [f64; 4] {
+        if stuck && !self.stuck {
+            self.stuck_n = self.last_n;
+        }
+        let applied = if stuck { self.stuck_n } else { commanded_n };
+        self.stuck = stuck;
+        self.last_n = applied;
+        applied
     }
 }
 
@@ -165,9 +266,8 @@ mod tests {
         let (c, _) = run(8);
         assert_eq!(a, b);
         assert_ne!(a, c);
-        assert!((900..1100).contains(&ca[0]), "{ca:?}");
-        assert!((400..600).contains(&ca[1]), "{ca:?}");
-        assert!(a.iter().all(|f| f.nan.is_none_or(|i| i < 6)));
+        assert!((900..1100).contains(&ca.get(FaultKind::Drop)), "{ca:?}");
+        assert!((400..600).contains(&ca.get(FaultKind::Nan)), "{ca:?}");
     }
 
     #[test]
@@ -180,7 +280,49 @@ mod tests {
         assert!(sut.decide(2.05).stuck);
         assert!(sut.decide(12.05).stuck);
         assert!(!sut.decide(12.15).stuck);
-        assert_eq!(sut.injected[4], 2);
-        assert_eq!(sut.injected[5], 2);
+        assert_eq!(sut.injected.get(FaultKind::Freeze), 2);
+        assert_eq!(sut.injected.get(FaultKind::Stuck), 2);
+        assert_eq!(sut.injected.total(), 4);
+    }
+
+    #[test]
+    fn kind_index_follows_the_report_order() {
+        for (i, k) in FaultKind::ALL.into_iter().enumerate() {
+            assert_eq!(kind_index(k), i, "{k:?}");
+        }
+    }
+
+    #[test]
+    fn window_edges_give_start_and_end_events_in_report_order() {
+        let mut sut = Injector::new(specs(&["stuck:1-2", "drop:1-3", "nan:0.5"]), 1);
+        let was = sut.windows_at(0.5);
+        let now = sut.windows_at(1.5);
+        let kinds: Vec<EventKind> = WindowEdges::between(was, now).events().collect();
+        assert_eq!(
+            kinds,
+            vec![
+                EventKind::FaultStart(FaultKind::Drop),
+                EventKind::FaultStart(FaultKind::Stuck)
+            ]
+        );
+        let later = sut.windows_at(2.5);
+        let kinds: Vec<EventKind> = WindowEdges::between(now, later).events().collect();
+        assert_eq!(kinds, vec![EventKind::FaultEnd(FaultKind::Stuck)]);
+        assert_eq!(WindowEdges::between(later, later).events().count(), 0);
+        // Probability faults have no window.
+        let _ = sut.decide(1.5);
+        assert!(!sut.windows_at(1.5)[kind_index(FaultKind::Nan)]);
+    }
+
+    #[test]
+    fn stuck_actuators_keep_the_force_of_the_period_before_the_window() {
+        let mut sut = Actuators::default();
+        assert_eq!(sut.apply(false, [1.0; 4]), [1.0; 4]);
+        assert_eq!(sut.apply(false, [2.0; 4]), [2.0; 4]);
+        assert_eq!(sut.apply(true, [3.0; 4]), [2.0; 4]);
+        assert_eq!(sut.apply(true, [0.0; 4]), [2.0; 4]);
+        assert_eq!(sut.apply(false, [4.0; 4]), [4.0; 4]);
+        // A second window keeps the force before it, not the one of the first.
+        assert_eq!(sut.apply(true, [5.0; 4]), [4.0; 4]);
     }
 }

@@ -2,15 +2,24 @@
 //!
 //! Simulated plant for the two-finger planar grasp controller: the rigid object in its
 //! environment springs ([`dynamics`]), driven by fingertip forces through Coulomb point contacts
-//! ([`contact`]) and observed through an optional noisy, quantised sensor ([`sensor`]). The run
-//! loop ([`run`]) injects faults ([`faults`]) and records what it saw of the controller
-//! ([`health`]).
+//! ([`contact`]) and observed through an optional noisy, quantised sensor ([`sensor`]).
+//!
+//! The process's loop ([`run`]) is a thin shell of I/O around parts with one concern each:
+//! pacing ([`pacer`]), fault injection ([`faults`], [`faulty_link`]), waiting for the
+//! controller's answer ([`reply`]), the choice of the command to apply ([`hold`], a pure state
+//! machine), what each period leaves behind ([`recorder`], [`health`]) and the output files
+//! ([`output`]). [`progress`] prints the progress line.
 
 pub mod contact;
 pub mod dynamics;
 pub mod faults;
+pub mod faulty_link;
 pub mod health;
 pub mod hold;
+pub mod output;
 pub mod pacer;
+pub mod progress;
+pub mod recorder;
+pub mod reply;
 pub mod run;
 pub mod sensor;

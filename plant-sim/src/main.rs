@@ -5,10 +5,10 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use grasp_config::{FaultSpec, Scenario};
+use grasp_config::{FaultSpec, Scenario, TimingMode};
 use grasp_ipc::WaitMode;
 use grasp_rt as rt;
-use grasp_config::TimingMode;
+use plant_sim::output;
 use plant_sim::run::{self, RunConfig, RunError};
 
 /// Simulates the grasped object for the controller process `rt-loop`: rigid-body dynamics with
@@ -75,7 +75,7 @@ struct Args {
     /// Run for this many seconds of simulated time instead of the scenario's run.duration_s.
     #[arg(long)]
     duration_s: Option<f64>,
-    /// Do not keep the trajectory (no trajectory.csv): for long soak runs, memory stays flat.
+    /// Do not write the trajectory (no trajectory.csv): for long soak runs.
     #[arg(long)]
     no_trajectory: bool,
     /// End with an error when the controller is lost, instead of waiting for a new one.
@@ -88,47 +88,41 @@ struct Args {
     controller_loss_timeout_s: f64,
 }
 
+/// Ends the process for a command-line or scenario error.
+fn refuse(message: impl std::fmt::Display) -> ExitCode {
+    eprintln!("plant-sim: error: {message}");
+    ExitCode::from(2)
+}
+
 fn main() -> ExitCode {
     let a = Args::parse();
     grasp_ipc::quiet_transport_logs();
     let mut scenario = match Scenario::load(&a.scenario) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("plant-sim: error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return refuse(e),
     };
     if let Some(d) = a.duration_s {
         scenario.run.duration_s = d;
         if let Err(e) = scenario.validate() {
-            eprintln!("plant-sim: error: --duration-s: {e}");
-            return ExitCode::from(2);
+            return refuse(format_args!("--duration-s: {e}"));
         }
     }
     let mut faults = match scenario.faults.specs() {
         Ok(f) => f,
-        Err(e) => {
-            eprintln!("plant-sim: error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return refuse(e),
     };
     for text in &a.faults {
         match FaultSpec::parse(text) {
             Ok(f) => faults.push(f),
-            Err(e) => {
-                eprintln!("plant-sim: error: --fault {e}");
-                return ExitCode::from(2);
-            }
+            Err(e) => return refuse(format_args!("--fault {e}")),
         }
     }
     let fault_seed = a.fault_seed.unwrap_or(scenario.faults.seed);
     if !(a.peer_timeout_s.is_finite() && a.peer_timeout_s > 0.0) {
-        eprintln!("plant-sim: error: --peer-timeout-s must be a number > 0");
-        return ExitCode::from(2);
+        return refuse("--peer-timeout-s must be a number > 0");
     }
     if !(a.controller_loss_timeout_s.is_finite() && a.controller_loss_timeout_s >= 0.0) {
-        eprintln!("plant-sim: error: --controller-loss-timeout-s must be a number >= 0");
-        return ExitCode::from(2);
+        return refuse("--controller-loss-timeout-s must be a number >= 0");
     }
     let stop = match rt::termination_flag() {
         Ok(f) => f,
@@ -158,21 +152,25 @@ fn main() -> ExitCode {
     match run::run(&cfg, &stop) {
         Ok(outcome) => {
             if let Some(dir) = &cfg.out_dir {
-                if let Err(e) = run::write_outputs(dir, &cfg, &outcome) {
-                    eprintln!("plant-sim: error: {e}");
+                if let Err(e) = output::write_summary(dir, &cfg, &outcome) {
+                    eprintln!("plant-sim: error: writing results: {e}");
                     return ExitCode::from(1);
                 }
             }
+            let h = &outcome.hold;
             eprintln!(
                 "plant-sim: {} cycles, {} late commands, {} slip events, {} contact losses",
-                outcome.cycles, outcome.late_commands, outcome.slip_events, outcome.contact_losses
+                outcome.cycles,
+                h.late_commands,
+                outcome.plant.total_slip_events(),
+                outcome.plant.total_contact_losses()
             );
-            let refused: u64 = outcome.refused_commands.iter().sum();
-            let injected: u64 = outcome.faults_injected.iter().sum();
-            if injected + refused + outcome.command_timeouts + outcome.controller_losses > 0 {
+            let refused = h.refused_total();
+            let injected = outcome.link.injected.total();
+            if injected + refused + h.command_timeouts + h.controller_losses > 0 {
                 eprintln!(
                     "plant-sim: {injected} fault periods injected, {refused} commands refused, {} command timeouts, {} controller losses, {} returns",
-                    outcome.command_timeouts, outcome.controller_losses, outcome.controller_returns
+                    h.command_timeouts, h.controller_losses, h.controller_returns
                 );
             }
             ExitCode::SUCCESS
@@ -180,6 +178,10 @@ fn main() -> ExitCode {
         Err(RunError::Interrupted { cycles }) => {
             eprintln!("plant-sim: stopped by signal after {cycles} cycles");
             ExitCode::from(130)
+        }
+        Err(e @ RunError::Record(_)) => {
+            eprintln!("plant-sim: error: {e}");
+            ExitCode::from(1)
         }
         Err(e) => {
             eprintln!("plant-sim: error: {e}");
