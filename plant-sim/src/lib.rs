@@ -8,8 +8,10 @@
 //! pacing ([`pacer`]), fault injection ([`faults`], [`faulty_link`]), waiting for the
 //! controller's answer ([`reply`]), the choice of the command to apply ([`hold`], a pure state
 //! machine), what each period leaves behind ([`recorder`], [`health`]) and the output files
-//! ([`output`]). [`progress`] prints the progress line.
+//! ([`output`]). [`cli`] checks the command line's durations, [`progress`] prints the progress
+//! line.
 
+pub mod cli;
 pub mod contact;
 pub mod dynamics;
 pub mod faults;

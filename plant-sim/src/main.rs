@@ -2,12 +2,12 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use clap::Parser;
 use grasp_config::{FaultSpec, Scenario, TimingMode};
 use grasp_ipc::WaitMode;
 use grasp_rt as rt;
+use plant_sim::cli::{seconds, Zero};
 use plant_sim::output;
 use plant_sim::run::{self, RunConfig, RunError};
 
@@ -51,7 +51,8 @@ struct Args {
     /// Directory for trajectory.csv and plant-summary.json.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Seconds to wait for the controller to connect (and, in lockstep, for each command).
+    /// Seconds to wait for the controller to connect (and, in lockstep, for each command);
+    /// at most 1e6.
     #[arg(long, default_value_t = 10.0)]
     peer_timeout_s: f64,
     /// Pin the process to this CPU.
@@ -72,7 +73,8 @@ struct Args {
     /// Seed of the fault generator (default: the scenario's faults.seed).
     #[arg(long)]
     fault_seed: Option<u64>,
-    /// Run for this many seconds of simulated time instead of the scenario's run.duration_s.
+    /// Run for this many seconds of simulated time instead of the scenario's run.duration_s
+    /// (at most 1e6, and 1e8 control periods).
     #[arg(long)]
     duration_s: Option<f64>,
     /// Do not write the trajectory (no trajectory.csv): for long soak runs.
@@ -83,7 +85,8 @@ struct Args {
     exit_on_controller_loss: bool,
     /// Seconds to wait for a new controller after the controller was lost (killed, crashed or
     /// gone); then end with an error. 0: no limit (real time: until the run's end, lock-step:
-    /// until a signal). A real-time run that ends with its controller lost ends with an error.
+    /// until a signal); at most 1e6. A real-time run that ends with its controller lost ends
+    /// with an error.
     #[arg(long, default_value_t = 5.0)]
     controller_loss_timeout_s: f64,
 }
@@ -97,11 +100,26 @@ fn refuse(message: impl std::fmt::Display) -> ExitCode {
 fn main() -> ExitCode {
     let a = Args::parse();
     grasp_ipc::quiet_transport_logs();
+    let peer_timeout = match seconds("--peer-timeout-s", a.peer_timeout_s, Zero::Refused) {
+        Ok(d) => d,
+        Err(e) => return refuse(e),
+    };
+    let loss_timeout = match seconds(
+        "--controller-loss-timeout-s",
+        a.controller_loss_timeout_s,
+        Zero::Accepted,
+    ) {
+        Ok(d) => d,
+        Err(e) => return refuse(e),
+    };
     let mut scenario = match Scenario::load(&a.scenario) {
         Ok(s) => s,
         Err(e) => return refuse(e),
     };
     if let Some(d) = a.duration_s {
+        if let Err(e) = seconds("--duration-s", d, Zero::Refused) {
+            return refuse(e);
+        }
         scenario.run.duration_s = d;
         if let Err(e) = scenario.validate() {
             return refuse(format_args!("--duration-s: {e}"));
@@ -118,12 +136,6 @@ fn main() -> ExitCode {
         }
     }
     let fault_seed = a.fault_seed.unwrap_or(scenario.faults.seed);
-    if !(a.peer_timeout_s.is_finite() && a.peer_timeout_s > 0.0) {
-        return refuse("--peer-timeout-s must be a number > 0");
-    }
-    if !(a.controller_loss_timeout_s.is_finite() && a.controller_loss_timeout_s >= 0.0) {
-        return refuse("--controller-loss-timeout-s must be a number >= 0");
-    }
     let stop = match rt::termination_flag() {
         Ok(f) => f,
         Err(e) => {
@@ -139,15 +151,14 @@ fn main() -> ExitCode {
         out_dir: a.out,
         label: a.label,
         progress: a.progress,
-        peer_timeout: Duration::from_secs_f64(a.peer_timeout_s),
+        peer_timeout,
         cpu: a.cpu,
         fifo: (a.fifo > 0).then_some(a.fifo),
         faults,
         fault_seed,
         record_trajectory: !a.no_trajectory,
         exit_on_controller_loss: a.exit_on_controller_loss,
-        controller_loss_timeout: (a.controller_loss_timeout_s > 0.0)
-            .then(|| Duration::from_secs_f64(a.controller_loss_timeout_s)),
+        controller_loss_timeout: (!loss_timeout.is_zero()).then_some(loss_timeout),
     };
     match run::run(&cfg, &stop) {
         Ok(outcome) => {
