@@ -294,7 +294,7 @@ mod tests {
 
     #[test]
     fn window_edges_give_start_and_end_events_in_report_order() {
-        let mut sut = Injector::new(specs(&["stuck:1-2", "drop:1-3", "nan:0.5"]), 1);
+        let sut = Injector::new(specs(&["stuck:1-2", "drop:1-3", "nan:0.5"]), 1);
         let was = sut.windows_at(0.5);
         let now = sut.windows_at(1.5);
         let kinds: Vec<EventKind> = WindowEdges::between(was, now).events().collect();
@@ -310,7 +310,6 @@ mod tests {
         assert_eq!(kinds, vec![EventKind::FaultEnd(FaultKind::Stuck)]);
         assert_eq!(WindowEdges::between(later, later).events().count(), 0);
         // Probability faults have no window.
-        let _ = sut.decide(1.5);
         assert!(!sut.windows_at(1.5)[kind_index(FaultKind::Nan)]);
     }
 

@@ -90,6 +90,10 @@ mod tests {
         assert_eq!(v[HALF - 1].t_ns, HALF as u64 - 1);
         assert_eq!(v[HALF].t_ns, n - HALF as u64);
         assert_eq!(v[EVENT_CAPACITY - 1].t_ns, n - 1);
+    }
+
+    #[test]
+    fn peak_memory_is_read_from_proc() {
         assert!(peak_rss_kb().is_some_and(|k| k > 0));
     }
 }

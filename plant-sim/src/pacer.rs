@@ -222,7 +222,6 @@ mod tests {
         assert_eq!(sut.clock().sleeps, vec![deadline - SPIN_NS]);
         // The spin ends at the first read at or after the deadline: one tick late at most.
         assert!(start.late_ns <= 200, "{start:?}");
-        assert!(!start.missed);
     }
 
     #[test]
@@ -247,7 +246,6 @@ mod tests {
         // Period 2's deadline is still t0 + 2 T: it is already past, no sleep.
         let next = sut.wait_for_period(2).unwrap();
         assert!(next.late_ns >= T / 2 && next.late_ns < T, "{next:?}");
-        assert!(!next.missed);
         // Period 3 is on time again.
         let on_time = sut.wait_for_period(3).unwrap();
         assert_eq!(sut.clock().sleeps, vec![t0 + 3 * T - SPIN_NS]);

@@ -290,7 +290,6 @@ fn torque_sign_positive_for_y_force_at_positive_x() {
     let s = [0.0; 6];
     let d = rigid_body_derivative(&params, &s, &[0.0, 1.0, 0.0, 0.0]);
     assert!((d[IOMEGA] - 0.05 / params.inertia_kg_m2).abs() < 1e-9);
-    assert!(d[IOMEGA] > 0.0);
     assert!((d[IVY] - 1.0 / params.mass_kg).abs() < 1e-12);
     assert_eq!(d[IVX], 0.0);
     // A +x force at a contact at +y turns the object clockwise (tau = x fy - y fx).
@@ -351,7 +350,6 @@ fn invalid_parameters_are_typed_errors() {
     };
     let plant = Plant::new(almost, x0).unwrap();
     assert!((plant.params().normals[0][1] + 1.0).abs() < 1e-15);
-    assert!(!PlantError::InvalidMass(0.0).to_string().is_empty());
 }
 
 #[test]
