@@ -36,7 +36,7 @@ impl fmt::Display for SecondsError {
         };
         write!(
             f,
-            "{} must be a number of seconds {low} and at most {MAX_SECONDS:e} (found {})",
+            "{} must be a number of seconds {low} and at most {MAX_SECONDS:e} (found {:?})",
             self.flag, self.value
         )
     }
@@ -105,7 +105,7 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "--controller-loss-timeout-s must be a number of seconds >= 0 and at most 1e6 \
-             (found 100000000000000000000)"
+             (found 1e20)"
         );
     }
 }
