@@ -1,5 +1,5 @@
-//! Waiting for the controller's answer to one sample: the I/O around
-//! [`CommandHold`](crate::hold::CommandHold), which decides what each received command means.
+//! Waiting for the controller's answer to one sample: the I/O around [`CommandHold`], which
+//! decides what each received command means.
 //! This module receives, polls and sleeps, and asks the link whether the controller is still
 //! connected or alive.
 //!
