@@ -2,13 +2,13 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use clap::Parser;
-use grasp_config::TimingMode;
-use grasp_config::{FaultSpec, Scenario};
+use grasp_config::{FaultSpec, Scenario, TimingMode};
 use grasp_ipc::WaitMode;
 use grasp_rt as rt;
+use plant_sim::cli::{seconds, Zero};
+use plant_sim::output;
 use plant_sim::run::{self, RunConfig, RunError};
 
 /// Simulates the grasped object for the controller process `rt-loop`: rigid-body dynamics with
@@ -51,7 +51,8 @@ struct Args {
     /// Directory for trajectory.csv and plant-summary.json.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Seconds to wait for the controller to connect (and, in lockstep, for each command).
+    /// Seconds to wait for the controller to connect (and, in lockstep, for each command);
+    /// at most 1e6.
     #[arg(long, default_value_t = 10.0)]
     peer_timeout_s: f64,
     /// Pin the process to this CPU.
@@ -72,10 +73,11 @@ struct Args {
     /// Seed of the fault generator (default: the scenario's faults.seed).
     #[arg(long)]
     fault_seed: Option<u64>,
-    /// Run for this many seconds of simulated time instead of the scenario's run.duration_s.
+    /// Run for this many seconds of simulated time instead of the scenario's run.duration_s
+    /// (at most 1e6, and 1e8 control periods).
     #[arg(long)]
     duration_s: Option<f64>,
-    /// Do not keep the trajectory (no trajectory.csv): for long soak runs, memory stays flat.
+    /// Do not write the trajectory (no trajectory.csv): for long soak runs.
     #[arg(long)]
     no_trajectory: bool,
     /// End with an error when the controller is lost, instead of waiting for a new one.
@@ -83,53 +85,57 @@ struct Args {
     exit_on_controller_loss: bool,
     /// Seconds to wait for a new controller after the controller was lost (killed, crashed or
     /// gone); then end with an error. 0: no limit (real time: until the run's end, lock-step:
-    /// until a signal). A real-time run that ends with its controller lost ends with an error.
+    /// until a signal); at most 1e6. A real-time run that ends with its controller lost ends
+    /// with an error.
     #[arg(long, default_value_t = 5.0)]
     controller_loss_timeout_s: f64,
+}
+
+/// Ends the process for a command-line or scenario error.
+fn refuse(message: impl std::fmt::Display) -> ExitCode {
+    eprintln!("plant-sim: error: {message}");
+    ExitCode::from(2)
 }
 
 fn main() -> ExitCode {
     let a = Args::parse();
     grasp_ipc::quiet_transport_logs();
+    let peer_timeout = match seconds("--peer-timeout-s", a.peer_timeout_s, Zero::Refused) {
+        Ok(d) => d,
+        Err(e) => return refuse(e),
+    };
+    let loss_timeout = match seconds(
+        "--controller-loss-timeout-s",
+        a.controller_loss_timeout_s,
+        Zero::Accepted,
+    ) {
+        Ok(d) => d,
+        Err(e) => return refuse(e),
+    };
     let mut scenario = match Scenario::load(&a.scenario) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("plant-sim: error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return refuse(e),
     };
     if let Some(d) = a.duration_s {
+        if let Err(e) = seconds("--duration-s", d, Zero::Refused) {
+            return refuse(e);
+        }
         scenario.run.duration_s = d;
         if let Err(e) = scenario.validate() {
-            eprintln!("plant-sim: error: --duration-s: {e}");
-            return ExitCode::from(2);
+            return refuse(format_args!("--duration-s: {e}"));
         }
     }
     let mut faults = match scenario.faults.specs() {
         Ok(f) => f,
-        Err(e) => {
-            eprintln!("plant-sim: error: {e}");
-            return ExitCode::from(2);
-        }
+        Err(e) => return refuse(e),
     };
     for text in &a.faults {
         match FaultSpec::parse(text) {
             Ok(f) => faults.push(f),
-            Err(e) => {
-                eprintln!("plant-sim: error: --fault {e}");
-                return ExitCode::from(2);
-            }
+            Err(e) => return refuse(format_args!("--fault {e}")),
         }
     }
     let fault_seed = a.fault_seed.unwrap_or(scenario.faults.seed);
-    if !(a.peer_timeout_s.is_finite() && a.peer_timeout_s > 0.0) {
-        eprintln!("plant-sim: error: --peer-timeout-s must be a number > 0");
-        return ExitCode::from(2);
-    }
-    if !(a.controller_loss_timeout_s.is_finite() && a.controller_loss_timeout_s >= 0.0) {
-        eprintln!("plant-sim: error: --controller-loss-timeout-s must be a number >= 0");
-        return ExitCode::from(2);
-    }
     let stop = match rt::termination_flag() {
         Ok(f) => f,
         Err(e) => {
@@ -145,34 +151,37 @@ fn main() -> ExitCode {
         out_dir: a.out,
         label: a.label,
         progress: a.progress,
-        peer_timeout: Duration::from_secs_f64(a.peer_timeout_s),
+        peer_timeout,
         cpu: a.cpu,
         fifo: (a.fifo > 0).then_some(a.fifo),
         faults,
         fault_seed,
         record_trajectory: !a.no_trajectory,
         exit_on_controller_loss: a.exit_on_controller_loss,
-        controller_loss_timeout: (a.controller_loss_timeout_s > 0.0)
-            .then(|| Duration::from_secs_f64(a.controller_loss_timeout_s)),
+        controller_loss_timeout: (!loss_timeout.is_zero()).then_some(loss_timeout),
     };
     match run::run(&cfg, &stop) {
         Ok(outcome) => {
             if let Some(dir) = &cfg.out_dir {
-                if let Err(e) = run::write_outputs(dir, &cfg, &outcome) {
-                    eprintln!("plant-sim: error: {e}");
+                if let Err(e) = output::write_summary(dir, &cfg, &outcome) {
+                    eprintln!("plant-sim: error: writing results: {e}");
                     return ExitCode::from(1);
                 }
             }
+            let h = &outcome.hold;
             eprintln!(
                 "plant-sim: {} cycles, {} late commands, {} slip events, {} contact losses",
-                outcome.cycles, outcome.late_commands, outcome.slip_events, outcome.contact_losses
+                outcome.cycles,
+                h.late_commands,
+                outcome.plant.total_slip_events(),
+                outcome.plant.total_contact_losses()
             );
-            let refused: u64 = outcome.refused_commands.iter().sum();
-            let injected: u64 = outcome.faults_injected.iter().sum();
-            if injected + refused + outcome.command_timeouts + outcome.controller_losses > 0 {
+            let refused = h.refused_total();
+            let injected = outcome.link.injected.total();
+            if injected + refused + h.command_timeouts + h.controller_losses > 0 {
                 eprintln!(
                     "plant-sim: {injected} fault periods injected, {refused} commands refused, {} command timeouts, {} controller losses, {} returns",
-                    outcome.command_timeouts, outcome.controller_losses, outcome.controller_returns
+                    h.command_timeouts, h.controller_losses, h.controller_returns
                 );
             }
             ExitCode::SUCCESS
@@ -180,6 +189,10 @@ fn main() -> ExitCode {
         Err(RunError::Interrupted { cycles }) => {
             eprintln!("plant-sim: stopped by signal after {cycles} cycles");
             ExitCode::from(130)
+        }
+        Err(e @ RunError::Record(_)) => {
+            eprintln!("plant-sim: error: {e}");
+            ExitCode::from(1)
         }
         Err(e) => {
             eprintln!("plant-sim: error: {e}");
