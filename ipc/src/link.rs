@@ -110,18 +110,22 @@ pub const COMMAND_BUFFER_SIZE: usize = 64;
 pub const MAX_RUN_ID_LEN: usize = 64;
 
 /// Event id notified after every sent sample.
-const SAMPLE_EVENT: EventId = EventId::new(1);
+pub const SAMPLE_EVENT: EventId = EventId::new(1);
 /// Event id emitted by iceoryx2 when the peer's notifier is dropped.
-const PEER_LEFT_EVENT: EventId = EventId::new(2);
+pub const PEER_LEFT_EVENT: EventId = EventId::new(2);
 /// Event id emitted by iceoryx2 when the peer's notifier is found dead (during cleanup).
-const PEER_DEAD_EVENT: EventId = EventId::new(3);
+pub const PEER_DEAD_EVENT: EventId = EventId::new(3);
 /// Largest event id used on the event services.
-const EVENT_ID_MAX: usize = 3;
+pub const EVENT_ID_MAX: usize = 3;
 
-/// Writer ports, reader ports and nodes admitted on every service.
-const MAX_WRITERS: usize = 1;
-const MAX_READERS: usize = 1;
-const MAX_NODES: usize = 2;
+/// Writer ports (publishers, notifiers) admitted on every service.
+pub const MAX_WRITERS: usize = 1;
+/// Reader ports (subscribers, listeners) admitted on every service.
+pub const MAX_READERS: usize = 1;
+/// Nodes admitted on every service.
+pub const MAX_NODES: usize = 2;
+/// Samples a subscriber may hold at once (each is copied out and released at once).
+pub const SUBSCRIBER_MAX_BORROWED_SAMPLES: usize = 1;
 
 /// How long `cleanup_dead_nodes` waits for another process that is cleaning the same node.
 const CLEANUP_WAIT: Duration = Duration::from_millis(500);
@@ -383,7 +387,7 @@ fn open_pubsub<T: Message>(
         .max_nodes(MAX_NODES)
         .history_size(HISTORY_SIZE)
         .subscriber_max_buffer_size(T::BUFFER_SIZE)
-        .subscriber_max_borrowed_samples(1)
+        .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED_SAMPLES)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(setup("open publish-subscribe service"))

@@ -47,6 +47,13 @@ pub const PROTOCOL_VERSION: u16 = 1;
 /// (test hook, read once when a link is opened; see the module documentation).
 pub const VERSION_OVERRIDE_ENV: &str = "GRASP_PROTOCOL_VERSION_OVERRIDE";
 
+/// iceoryx2 type name of [`SensorSample`] (its `#[type_name]`). A peer in another language
+/// opens the sensor service with this name, and the size and alignment of the struct.
+pub const SENSOR_TYPE_NAME: &str = "grasp_ipc::SensorSample";
+
+/// iceoryx2 type name of [`CommandSample`] (its `#[type_name]`), for peers in other languages.
+pub const COMMAND_TYPE_NAME: &str = "grasp_ipc::CommandSample";
+
 /// [`Header::kind`] of a [`SensorSample`].
 pub const KIND_SENSOR: u16 = 1;
 
