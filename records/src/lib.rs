@@ -672,6 +672,18 @@ pub enum ControllerKind {
     Host,
 }
 
+/// Which plant closed the loop.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum PlantKind {
+    /// plant-sim: our rigid-body and Coulomb contact model (Rust).
+    #[default]
+    Sim,
+    /// plant-mujoco: MuJoCo's contact solver (Python), speaking the same protocol.
+    Mujoco,
+}
+
 /// `summary.json`: grasp-demo's figures of a scenario, with and without contact optimization.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -679,6 +691,8 @@ pub struct Summary {
     pub scenario: String,
     /// Which controller ran.
     pub controller: ControllerKind,
+    /// Which plant ran.
+    pub plant: PlantKind,
     /// The gains file the runs used.
     pub gains: PathBuf,
     /// The run with the scenario's grip policy.
