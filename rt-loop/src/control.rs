@@ -391,7 +391,7 @@ pub fn report_json(rep: &LoopReport, policy: GripPolicy) -> serde_json::Value {
         })
         .collect();
     serde_json::json!({
-        "policy": format!("{policy:?}"),
+        "policy": policy,
         "cycles": rep.cycles,
         "rejected_samples": rep.rejected_samples,
         "step_errors": rep.step_errors,

@@ -131,7 +131,8 @@ fn main() -> ExitCode {
     };
     match control::serve(&ctrl, &cfg, &stop) {
         Ok(rep) => {
-            let json = control::report_json(&rep, policy);
+            let mut json = control::report_json(&rep, policy);
+            json["gain_source"] = gain_source.to_string().into();
             if let Some(p) = &a.report {
                 if let Err(e) = std::fs::write(p, format!("{json:#}\n")) {
                     return fail(1, format!("{}: {e}", p.display()));
