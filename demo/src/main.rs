@@ -13,6 +13,9 @@ use grasp_records::{
     ControllerKind, KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow,
 };
 
+mod plant;
+use plant::PlantKind;
+
 /// Runs SCENARIO end to end: starts the controller (rt-loop) and the plant (plant-sim) as two
 /// processes over iceoryx2, once with the scenario's grip policy ("optimized") and once with no
 /// internal force, LQR alone ("unoptimized"), then writes into DIR:
@@ -46,6 +49,10 @@ struct Args {
     /// Pin the two processes to CPUs 0 and 1.
     #[arg(long)]
     pin: bool,
+    /// The plant: plant-sim (our model) or mujoco (plant-mujoco, MuJoCo's contacts; needs
+    /// scripts/setup-python).
+    #[arg(long, value_enum, default_value_t = PlantKind::Sim)]
+    plant: PlantKind,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -174,7 +181,7 @@ fn run_once(
     let mut ctl = ctl
         .spawn()
         .map_err(|e| format!("starting {}: {e}", bin.join("rt-loop").display()))?;
-    let mut plant = Command::new(bin.join("plant-sim"));
+    let mut plant = plant::command(a.plant, bin);
     plant
         .arg(&a.scenario)
         .args([
@@ -197,7 +204,7 @@ fn run_once(
         Err(e) => {
             let _ = ctl.kill();
             let _ = ctl.wait();
-            return Err(format!("starting {}: {e}", bin.join("plant-sim").display()));
+            return Err(format!("starting {}: {e}", plant::program(a.plant, bin).display()));
         }
     };
     // Generous: lockstep runs take well under a second per 1000 cycles here.
@@ -207,7 +214,8 @@ fn run_once(
         (Ok(0), Ok(0)) => {}
         (p, c) => {
             return Err(format!(
-                "{label} run failed: plant-sim {p:?}, rt-loop {c:?}"
+                "{label} run failed: {} {p:?}, rt-loop {c:?}",
+                plant::name(a.plant)
             ))
         }
     }
@@ -353,6 +361,7 @@ fn main() -> ExitCode {
     let mut summary = Summary {
         scenario: s.name.clone(),
         controller: ControllerKind::Host,
+        plant: a.plant,
         gains: a.out.join("gains.json"),
         optimized: figures(&s, &opt),
         unoptimized: figures(&s, &unopt),
