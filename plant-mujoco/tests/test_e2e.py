@@ -1,0 +1,292 @@
+"""End to end: the real rt-loop binary (and grasp-demo) against the MuJoCo plant process.
+
+Needs the release binaries of the workspace (`cargo build --release --workspace`; their folder
+is found as in conftest.bin_dir). Every process is killed when a test fails.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+import pytest
+from conftest import PACKAGE, PAPER, ROOT, rust_bin
+
+from grasp_mujoco import protocol as p
+from grasp_mujoco import records
+
+LAUNCHER = PACKAGE / "plant-mujoco"
+LIMIT_S = 120.0
+
+
+class Proc:
+    """A child process with its output in files, killed at the end of the test."""
+
+    def __init__(self, dir: Path, label: str, argv: list[str], env: dict[str, str]) -> None:
+        self.label = label
+        self.out: IO[bytes] = open(dir / f"{label}.out", "wb")
+        self.err_path = dir / f"{label}.err"
+        self.err: IO[bytes] = open(self.err_path, "wb")
+        self.p = subprocess.Popen(
+            argv, stdout=self.out, stderr=self.err, stdin=subprocess.DEVNULL, env=env
+        )
+
+    def running(self) -> bool:
+        return self.p.poll() is None
+
+    def kill9(self) -> int:
+        t = time.monotonic_ns()
+        self.p.send_signal(signal.SIGKILL)
+        self.p.wait()
+        return t
+
+    def wait(self, timeout_s: float = LIMIT_S) -> int:
+        try:
+            return self.p.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            self.p.wait()
+            pytest.fail(f"{self.label} did not exit in {timeout_s} s:\n{self.stderr()}")
+
+    def wait_ok(self, timeout_s: float = LIMIT_S) -> None:
+        code = self.wait(timeout_s)
+        assert code == 0, f"{self.label} exited with {code}:\n{self.stderr()}"
+
+    def stderr(self) -> str:
+        self.err.flush()
+        return self.err_path.read_text(errors="replace")[-4000:]
+
+    def close(self) -> None:
+        if self.running():
+            self.p.kill()
+            self.p.wait()
+        self.out.close()
+        self.err.close()
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[list[Proc]]:
+    started: list[Proc] = []
+    yield started
+    for proc in started:
+        proc.close()
+
+
+def env() -> dict[str, str]:
+    e = dict(os.environ)
+    e["GRASP_MUJOCO_PYTHON"] = sys.executable
+    e.pop(p.VERSION_OVERRIDE_ENV, None)
+    return e
+
+
+def run_id(name: str) -> str:
+    return f"pyt-{name}-{os.getpid()}-{time.monotonic_ns() % 10**9}"
+
+
+def rt_loop(
+    procs: list[Proc], dir: Path, label: str, rid: str, *extra: str, e: dict[str, str] | None = None
+) -> Proc:
+    argv = [str(rust_bin("rt-loop")), str(PAPER), "--run-id", rid]
+    argv += ["--report", str(dir / f"{label}.json"), *extra]
+    proc = Proc(dir, label, argv, e or env())
+    procs.append(proc)
+    return proc
+
+
+def plant(
+    procs: list[Proc],
+    dir: Path,
+    label: str,
+    rid: str,
+    *extra: str,
+    e: dict[str, str] | None = None,
+) -> Proc:
+    argv = [str(LAUNCHER), str(PAPER), "--run-id", rid, "--out", str(dir / label), *extra]
+    proc = Proc(dir, label, argv, e or env())
+    procs.append(proc)
+    return proc
+
+
+def read_json(path: Path) -> Any:
+    with open(path) as f:
+        return json.load(f)
+
+
+def rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def events(log: list[dict[str, Any]], kind: str) -> list[dict[str, Any]]:
+    return [e for e in log if e["kind"] == kind]
+
+
+def test_grasp_demo_runs_both_runs_against_the_mujoco_plant(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    r = subprocess.run(
+        [str(rust_bin("grasp-demo")), str(PAPER), "--plant", "mujoco", "--out", str(out)],
+        env={**env(), "GRASP_PLANT_MUJOCO": str(LAUNCHER)},
+        capture_output=True,
+        text=True,
+        timeout=LIMIT_S,
+    )
+    assert r.returncode == 0, r.stderr[-4000:]
+    # grasp-demo read the plant's trajectory.csv and plant-summary.json with the Rust record
+    # types to make this summary.
+    s = read_json(out / "summary.json")
+    assert s["plant"] == "mujoco"
+    assert s["controller"] == "host"
+    o, u = s["optimized"], s["unoptimized"]
+    assert o["policy"] == "min-max" and u["policy"] == "none"
+    assert o["cycles"] == u["cycles"] == 3000
+    # With contact optimization the grasp holds in MuJoCo: no contact lost, no slip.
+    assert o["contact_losses"] == 0
+    assert o["slip_events"] == 0
+    assert o["settling_time_s"] is not None and o["settling_time_s"] < 0.6
+    assert o["max_friction_angle_deg"] < 52.4
+    assert abs(o["final_state"][0] - 0.3345) < 1e-3 and abs(o["final_state"][2] - 0.4456) < 1e-3
+    # LQR alone makes finger 1 pull: MuJoCo loses that contact.
+    assert u["contact_losses"] > 0
+    assert u["settling_time_s"] is None
+    for f in s["figures"]:
+        assert Path(f).exists(), f
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header.split(",") == list(records.TRAJECTORY_COLUMNS)
+    plant_summary = read_json(out / "optimized" / "plant-summary.json")
+    assert records.check_plant_summary(plant_summary, records.load_schema()) == []
+    cost = read_json(out / "optimized" / "mujoco.json")["step_cost_us"]
+    print(f"MuJoCo plant, one 1 ms period (5 MuJoCo steps): p50 {cost['p50']:.0f} us")
+
+
+def test_lockstep_runs_are_byte_identical(tmp_path: Path, procs: list[Proc]) -> None:
+    texts = []
+    for k in range(2):
+        rid = run_id(f"repro{k}")
+        ctl = rt_loop(procs, tmp_path, f"rt{k}", rid)
+        pl = plant(procs, tmp_path, f"p{k}", rid, "--duration-s", "0.5")
+        pl.wait_ok()
+        ctl.wait_ok()
+        texts.append((tmp_path / f"p{k}" / "trajectory.csv").read_bytes())
+    assert texts[0] == texts[1]
+    assert len(texts[0].splitlines()) == 501
+
+
+def test_a_real_time_run_keeps_the_rate_and_the_grasp(tmp_path: Path, procs: list[Proc]) -> None:
+    rid = run_id("rt")
+    ctl = rt_loop(procs, tmp_path, "rt", rid)
+    pl = plant(procs, tmp_path, "p", rid, "--mode", "realtime", "--duration-s", "1.5")
+    pl.wait_ok()
+    ctl.wait_ok()
+    s = read_json(tmp_path / "p" / "plant-summary.json")
+    assert s["mode"] == "realtime" and s["cycles"] == 1500
+    assert s["contact_losses"] == 0
+    # Most periods answered in time (a loaded machine makes some late: plant-sim's real-time
+    # tests allow half).
+    assert s["late_commands"] < 750, s
+    last = rows(tmp_path / "p" / "trajectory.csv")[-1]
+    assert abs(float(last["x_m"]) - 0.3345) < 2e-3
+    rep = read_json(tmp_path / "rt.json")
+    assert rep["end"] == "EndOfRun"
+    print(
+        f"real time 1 kHz: {s['late_commands']} late of 1500, round trip p50 "
+        f"{s['latency_us']['p50']:.0f} us, p99 {s['latency_us']['p99']:.0f} us"
+    )
+
+
+def test_controller_killed_mid_run_plant_holds_and_a_restarted_controller_resumes(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    rid = run_id("killctl")
+    pl = plant(procs, tmp_path, "p", rid, "--mode", "realtime", "--duration-s", "4")
+    rt1 = rt_loop(procs, tmp_path, "rt1", rid)
+    time.sleep(1.8)
+    assert pl.running() and rt1.running(), pl.stderr()
+    t_kill = rt1.kill9()
+    time.sleep(0.5)
+    rt2 = rt_loop(procs, tmp_path, "rt2", rid)
+    pl.wait_ok()
+    rt2.wait_ok()
+    s = read_json(tmp_path / "p" / "plant-summary.json")
+    assert s["controller"]["losses"] == 1 and s["controller"]["returns"] == 1, s
+    # Found dead by iceoryx2's node liveness (not gone: a killed process leaves its ports).
+    dead = events(s["events"], "controller_dead")
+    back = events(s["events"], "controller_back")
+    assert len(dead) == 1 and len(back) == 1, s["events"]
+    assert (dead[0]["t_ns"] - t_kill) / 1e6 < 1000.0
+    # The actuators held the last command through the outage: no contact lost.
+    assert s["contact_losses"] == 0, s
+    traj = rows(tmp_path / "p" / "trajectory.csv")
+    k_dead, k_back = dead[0]["seq"], back[0]["seq"]
+    assert k_back > k_dead + 300
+    held = [traj[k_dead][c] for c in ("f1x_n", "f1y_n", "f2x_n", "f2y_n")]
+    for i in range(k_dead, k_back):
+        assert [traj[i][c] for c in ("f1x_n", "f1y_n", "f2x_n", "f2y_n")] == held, i
+    assert abs(float(traj[-1]["x_m"]) - 0.3345) < 2e-3
+    assert read_json(tmp_path / "rt2.json")["end"] == "EndOfRun"
+
+
+def test_plant_killed_mid_run_controller_holds_and_a_restarted_plant_resumes(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    rid = run_id("killplant")
+    ctl = rt_loop(procs, tmp_path, "rt", rid)
+    p1 = plant(procs, tmp_path, "p1", rid, "--mode", "realtime", "--duration-s", "5")
+    time.sleep(1.5)
+    assert p1.running() and ctl.running(), p1.stderr()
+    t_kill = p1.kill9()
+    time.sleep(0.3)
+    assert ctl.running(), "rt-loop must survive the plant"
+    p2 = plant(procs, tmp_path, "p2", rid, "--mode", "realtime", "--duration-s", "1.5")
+    p2.wait_ok()
+    ctl.wait_ok()
+    rep = read_json(tmp_path / "rt.json")
+    assert rep["end"] == "EndOfRun"
+    assert rep["plant"] == {"losses": 1, "returns": 1}, rep["plant"]
+    dead = [e for e in rep["events"] if e["kind"] in ("plant_dead", "plant_left")]
+    assert len(dead) == 1 and (dead[0]["t_ns"] - t_kill) / 1e6 < 1000.0, rep["events"]
+    s = read_json(tmp_path / "p2" / "plant-summary.json")
+    assert s["cycles"] == 1500 and s["contact_losses"] == 0, s
+    assert s["late_commands"] < 750
+    assert abs(float(rows(tmp_path / "p2" / "trajectory.csv")[-1]["x_m"]) - 0.3345) < 2e-3
+
+
+def test_a_plant_of_another_protocol_version_is_refused(tmp_path: Path, procs: list[Proc]) -> None:
+    rid = run_id("ver")
+    ctl = rt_loop(procs, tmp_path, "rt", rid)
+    pl = plant(procs, tmp_path, "p", rid, e={**env(), p.VERSION_OVERRIDE_ENV: "99"})
+    assert ctl.wait() == 4, ctl.stderr()
+    assert "version" in ctl.stderr()
+    pl.close()
+
+
+def test_a_controller_of_another_protocol_version_is_refused(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    rid = run_id("ver2")
+    ctl = rt_loop(procs, tmp_path, "rt", rid, e={**env(), p.VERSION_OVERRIDE_ENV: "99"})
+    pl = plant(procs, tmp_path, "p", rid)
+    assert pl.wait() == 3, pl.stderr()
+    assert "protocol version mismatch" in pl.stderr()
+    ctl.close()
+
+
+def test_the_command_line_refuses_what_it_cannot_do(tmp_path: Path) -> None:
+    faults = tmp_path / "faults.toml"
+    faults.write_text(PAPER.read_text() + '\n[faults]\ninject = ["drop:0.01"]\n')
+    for args, code, text in [
+        ([str(faults), "--run-id", "x"], 2, "only plant-sim"),
+        ([str(PAPER), "--run-id", "x", "--timestep-s", "3e-4"], 2, "multiple"),
+        ([str(ROOT / "nope.toml"), "--run-id", "x"], 2, "nope.toml"),
+        ([str(PAPER), "--run-id", "a/b", "--peer-timeout-s", "0.1"], 3, "invalid run id"),
+    ]:
+        r = subprocess.run([str(LAUNCHER), *args], env=env(), capture_output=True, text=True)
+        assert r.returncode == code, (args, r.stderr)
+        assert text in r.stderr, r.stderr
