@@ -204,7 +204,10 @@ fn run_once(
         Err(e) => {
             let _ = ctl.kill();
             let _ = ctl.wait();
-            return Err(format!("starting {}: {e}", plant::program(a.plant, bin).display()));
+            return Err(format!(
+                "starting {}: {e}",
+                plant::program(a.plant, bin).display()
+            ));
         }
     };
     // Generous: lockstep runs take well under a second per 1000 cycles here.

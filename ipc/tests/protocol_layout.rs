@@ -51,7 +51,11 @@ fn check_tiling(type_name: &str, size: usize, fields: &[Value]) {
     let mut end = 0;
     for f in fields {
         let offset = f["offset"].as_u64().unwrap() as usize;
-        assert_eq!(offset, end, "{type_name}: gap or overlap before {}", f["name"]);
+        assert_eq!(
+            offset, end,
+            "{type_name}: gap or overlap before {}",
+            f["name"]
+        );
         end = offset + f["size"].as_u64().unwrap() as usize;
     }
     assert_eq!(end, size, "{type_name}: the fields do not fill the struct");
@@ -83,7 +87,13 @@ fn sensor_type() -> Value {
         _pad: _,
     } = SensorSample::new(0, 0, [0.0; 6], 0);
     let fields = vec![
-        field("header", offset_of!(SensorSample, header), "grasp_ipc::Header", 8, 1),
+        field(
+            "header",
+            offset_of!(SensorSample, header),
+            "grasp_ipc::Header",
+            8,
+            1,
+        ),
         field("seq", offset_of!(SensorSample, seq), "u64", 8, 1),
         field("time_ns", offset_of!(SensorSample, time_ns), "u64", 8, 1),
         field("state", offset_of!(SensorSample, state), "f64", 8, 6),
@@ -170,19 +180,19 @@ fn live_services() -> Value {
     let name = |topic: &str| ServiceName::new(&format!("grasp/{run_id}/{topic}")).unwrap();
     let pubsub = |topic: &str, writer: &str, reader: &str, details: (&str, usize, usize)| {
         let cfg = if topic == "sensor" {
-            node.service_builder(&name(topic))
+            *node
+                .service_builder(&name(topic))
                 .publish_subscribe::<SensorSample>()
                 .open()
                 .unwrap()
                 .static_config()
-                .clone()
         } else {
-            node.service_builder(&name(topic))
+            *node
+                .service_builder(&name(topic))
                 .publish_subscribe::<CommandSample>()
                 .open()
                 .unwrap()
                 .static_config()
-                .clone()
         };
         let payload = cfg.message_type_details().payload;
         let header = cfg.message_type_details().user_header;
@@ -350,8 +360,8 @@ fn services_are_created_with_the_published_constants() {
 
 #[test]
 fn iceoryx2_is_pinned_to_the_contract_version() {
-    let manifest = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml"))
-        .unwrap();
+    let manifest =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml")).unwrap();
     assert!(
         manifest.contains(&format!("iceoryx2 = \"={ICEORYX2_VERSION}\"")),
         "ipc/Cargo.toml must pin iceoryx2 = \"={ICEORYX2_VERSION}\""
@@ -359,7 +369,9 @@ fn iceoryx2_is_pinned_to_the_contract_version() {
     let lock = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.lock"))
         .unwrap();
     assert!(
-        lock.contains(&format!("name = \"iceoryx2\"\nversion = \"{ICEORYX2_VERSION}\"")),
+        lock.contains(&format!(
+            "name = \"iceoryx2\"\nversion = \"{ICEORYX2_VERSION}\""
+        )),
         "Cargo.lock must resolve iceoryx2 {ICEORYX2_VERSION}"
     );
 }

@@ -165,7 +165,10 @@ fn trajectory_columns_are_the_field_names() {
 
 #[test]
 fn plant_kinds_are_kebab_case() {
-    assert_eq!(names(&[PlantKind::Sim, PlantKind::Mujoco]), json!(["sim", "mujoco"]));
+    assert_eq!(
+        names(&[PlantKind::Sim, PlantKind::Mujoco]),
+        json!(["sim", "mujoco"])
+    );
     assert_eq!(PlantKind::default(), PlantKind::Sim);
 }
 
