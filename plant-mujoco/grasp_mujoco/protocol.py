@@ -12,6 +12,7 @@ from __future__ import annotations
 import ctypes
 import json
 import math
+import struct
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -158,22 +159,35 @@ class NonFinite(DecodeError):
     reason = "non_finite"
 
 
+_HEADER = struct.Struct("<IHH")
+_COMMAND_FLOATS = struct.Struct("<13d")
+"""forces_n, equilibrating_n, k_n, theta_before_rad, theta_rad: 13 f64 from offset 16."""
+
+
+def _check_header(magic: int, version: int, kind: int, expected_kind: int) -> None:
+    if magic != MAGIC:
+        raise BadMagic(f"bad magic number {magic:#010x} (expected {MAGIC:#010x})")
+    if version != PROTOCOL_VERSION:
+        raise VersionMismatch(
+            f"protocol version mismatch: this plant speaks {PROTOCOL_VERSION}, peer sent {version}"
+        )
+    if kind != expected_kind:
+        raise WrongKind(f"wrong sample kind: expected {expected_kind}, found {kind}")
+
+
 def validate_header(h: Header, expected_kind: int) -> None:
     """Checks magic, version and kind, as ``Header::validate``."""
-    if h.magic != MAGIC:
-        raise BadMagic(f"bad magic number {h.magic:#010x} (expected {MAGIC:#010x})")
-    if h.version != PROTOCOL_VERSION:
-        raise VersionMismatch(
-            f"protocol version mismatch: this plant speaks {PROTOCOL_VERSION}, "
-            f"peer sent {h.version}"
-        )
-    if h.kind != expected_kind:
-        raise WrongKind(f"wrong sample kind: expected {expected_kind}, found {h.kind}")
+    _check_header(h.magic, h.version, h.kind, expected_kind)
 
 
 def validate_command(c: CommandSample) -> None:
     """Checks the header and that every float is finite, as ``CommandSample::validate``."""
-    validate_header(c.header, KIND_COMMAND)
+    magic, version, kind = _HEADER.unpack_from(c, 0)
+    _check_header(magic, version, kind, KIND_COMMAND)
+    # A finite sum has no NaN or infinity in it (either makes the sum non-finite); only a sum
+    # that is not finite needs the field-by-field look (which also accepts a mere overflow).
+    if math.isfinite(sum(_COMMAND_FLOATS.unpack_from(c, 16))):
+        return
     for name in ("forces_n", "equilibrating_n", "theta_before_rad", "theta_rad"):
         for i, v in enumerate(getattr(c, name)):
             if not math.isfinite(v):

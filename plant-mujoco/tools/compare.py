@@ -2,7 +2,9 @@
 
     plant-mujoco/.venv/bin/python plant-mujoco/tools/compare.py --run [--out out/compare]
         runs grasp-demo four times, back to back on the same machine (plant-sim and MuJoCo, lock
-        step, then both in real time at the scenario's rate), then prints the tables
+        step, busy-poll, then both in real time at the scenario's rate, event wait), then prints
+        the tables
+    --pin               the two processes on CPUs 0 and 1 (grasp-demo --pin)
     plant-mujoco/.venv/bin/python plant-mujoco/tools/compare.py --out out/compare
         only the tables, from the folders of an earlier --run
     --figure FILE.png   also the overlay figure (PNG and SVG; needs scripts/setup-python --figures)
@@ -39,11 +41,17 @@ def bin_dir() -> Path:
     return Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "release"
 
 
-def run_all(scenario: Path, out: Path) -> None:
+def run_all(scenario: Path, out: Path, pin: bool) -> None:
     env = {**os.environ, "GRASP_MUJOCO_PYTHON": sys.executable}
     for name, (kind, mode) in RUNS.items():
         argv = [str(bin_dir() / "grasp-demo"), str(scenario), "--out", str(out / name)]
         argv += ["--plant", kind, "--mode", mode]
+        if mode == "realtime":
+            # As scripts/bench's loop timing: both processes sleep between samples (two
+            # processes spinning under SCHED_FIFO run into the kernel's real-time throttling).
+            argv += ["--wait", "event"]
+        if pin:
+            argv.append("--pin")
         if name != "sim" and name != "mujoco":
             argv.append("--no-plots")
         t0 = time.monotonic()
@@ -237,11 +245,16 @@ def main() -> int:
     ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper.toml")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare")
     ap.add_argument("--run", action="store_true", help="run grasp-demo first (four runs)")
+    ap.add_argument(
+        "--pin",
+        action="store_true",
+        help="grasp-demo --pin: the plant on CPU 0, rt-loop on CPU 1 (SCHED_FIFO preempts a build)",
+    )
     ap.add_argument("--figure", type=Path, help="write the overlay figure (PNG, and SVG beside)")
     a = ap.parse_args()
     if a.run:
         print(f"compare: load average before: {os.getloadavg()[0]:.2f}", file=sys.stderr)
-        run_all(a.scenario, a.out)
+        run_all(a.scenario, a.out, a.pin)
     print(table(a.out, a.scenario))
     print()
     print(timing(a.out))
