@@ -112,21 +112,16 @@ class CommandSample(ctypes.Structure):
         return "grasp_ipc::CommandSample"
 
 
+_SENSOR = struct.Struct("<IHHQQ6dII")
+"""The bytes of a SensorSample: header, seq, time_ns, state, contact_flags, _pad."""
+
+
 def sensor_sample(
     seq: int, time_ns: int, state: list[float], contact_flags: int, version: int
 ) -> SensorSample:
     """A sensor sample with a filled header (``version`` normally :data:`PROTOCOL_VERSION`)."""
-    s = SensorSample()
-    s.header.magic = MAGIC
-    s.header.version = version
-    s.header.kind = KIND_SENSOR
-    s.seq = seq
-    s.time_ns = time_ns
-    for i, v in enumerate(state):
-        s.state[i] = v
-    s.contact_flags = contact_flags
-    s._pad = 0
-    return s
+    raw = _SENSOR.pack(MAGIC, version, KIND_SENSOR, seq, time_ns, *state, contact_flags, 0)
+    return SensorSample.from_buffer_copy(raw)
 
 
 class DecodeError(Exception):

@@ -595,6 +595,7 @@ def mujoco_summary(cfg: RunConfig, o: Outcome) -> dict[str, Any]:
     ph = cfg.physics
     c = o.plant.counters
     return {
+        "run_id": cfg.run_id,
         "mujoco_version": mujoco.__version__,
         "iceoryx2_version": p.installed_iceoryx2_version(),
         "physics": {k: v for k, v in ph.__dict__.items()},

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+import iceoryx2 as iox2
 import pytest
 from conftest import PACKAGE, PAPER, ROOT, rust_bin
 
@@ -129,6 +130,16 @@ def events(log: list[dict[str, Any]], kind: str) -> list[dict[str, Any]]:
     return [e for e in log if e["kind"] == kind]
 
 
+def services_named(rid: str) -> list[str]:
+    """The iceoryx2 services of a run that are still on this machine."""
+    names = []
+    for d in iox2.Service.list(iox2.config.global_config(), iox2.ServiceType.Ipc):
+        name = d.name().to_string()
+        if f"/{rid}/" in name:
+            names.append(name)
+    return names
+
+
 def test_grasp_demo_runs_both_runs_against_the_mujoco_plant(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     r = subprocess.run(
@@ -166,17 +177,49 @@ def test_grasp_demo_runs_both_runs_against_the_mujoco_plant(tmp_path: Path) -> N
     print(f"MuJoCo plant, one 1 ms period (5 MuJoCo steps): p50 {cost['p50']:.0f} us")
 
 
-def test_lockstep_runs_are_byte_identical(tmp_path: Path, procs: list[Proc]) -> None:
+def test_lockstep_runs_are_byte_identical_whatever_the_wait_mode(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
     texts = []
-    for k in range(2):
+    for k, wait in enumerate(("busy-poll", "event")):
         rid = run_id(f"repro{k}")
-        ctl = rt_loop(procs, tmp_path, f"rt{k}", rid)
-        pl = plant(procs, tmp_path, f"p{k}", rid, "--duration-s", "0.5")
+        ctl = rt_loop(procs, tmp_path, f"rt{k}", rid, "--wait", wait)
+        pl = plant(procs, tmp_path, f"p{k}", rid, "--duration-s", "0.5", "--wait", wait)
         pl.wait_ok()
         ctl.wait_ok()
         texts.append((tmp_path / f"p{k}" / "trajectory.csv").read_bytes())
     assert texts[0] == texts[1]
     assert len(texts[0].splitlines()) == 501
+    # Both processes left cleanly: nothing of the runs is left in shared memory.
+    for k in range(2):
+        assert services_named(run_id_of(tmp_path, f"p{k}")) == []
+
+
+def run_id_of(dir: Path, label: str) -> str:
+    return str(read_json(dir / label / "mujoco.json")["run_id"])
+
+
+def test_lockstep_plant_waits_for_a_restarted_controller(tmp_path: Path, procs: list[Proc]) -> None:
+    rid = run_id("killctl-ls")
+    # 20000 periods: several seconds of wall time, so the kill lands mid-run.
+    pl = plant(procs, tmp_path, "p", rid, "--duration-s", "20", "--no-trajectory")
+    rt1 = rt_loop(procs, tmp_path, "rt1", rid)
+    time.sleep(1.0)
+    assert pl.running() and rt1.running(), "the run ended before the kill"
+    t_kill = rt1.kill9()
+    time.sleep(0.3)
+    rt2 = rt_loop(procs, tmp_path, "rt2", rid)
+    pl.wait_ok()
+    rt2.wait_ok()
+    s = read_json(tmp_path / "p" / "plant-summary.json")
+    assert s["cycles"] == 20000
+    dead = events(s["events"], "controller_dead")
+    back = events(s["events"], "controller_back")
+    assert len(dead) == 1 and len(back) == 1, s["events"]
+    assert (dead[0]["t_ns"] - t_kill) / 1e6 < 2000.0
+    assert s["contact_losses"] == 0
+    assert read_json(tmp_path / "rt2.json")["end"] == "EndOfRun"
+    assert services_named(rid) == []
 
 
 def test_a_real_time_run_keeps_the_rate_and_the_grasp(tmp_path: Path, procs: list[Proc]) -> None:
