@@ -107,6 +107,9 @@ def _check_contracts() -> str | None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    stop = _Flag()
+    signal.signal(signal.SIGINT, stop.set)
+    signal.signal(signal.SIGTERM, stop.set)
     a = _parser().parse_args(argv)
     iox2.set_log_level(iox2.LogLevel.Error)
     problem = _check_contracts()
@@ -160,9 +163,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         controller_loss_timeout_s=a.controller_loss_timeout_s or None,
         physics=physics,
     )
-    stop = _Flag()
-    signal.signal(signal.SIGINT, stop.set)
-    signal.signal(signal.SIGTERM, stop.set)
     try:
         outcome = run(cfg, stop)
     except Interrupted as e:

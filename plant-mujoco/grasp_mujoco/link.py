@@ -14,6 +14,7 @@ import enum
 import os
 import re
 import time
+from collections.abc import Callable
 from typing import Any
 
 import iceoryx2 as iox2
@@ -240,14 +241,18 @@ class PlantLink:
         publishers: int = self.rx_service.dynamic_config.number_of_publishers
         return self.peer_seen and publishers == 0
 
-    def wait_for_peer(self, timeout_s: float) -> None:
-        """Waits (1 ms sleeps) until the controller's ports are on the services."""
+    def wait_for_peer(self, timeout_s: float, stop: Callable[[], bool] = lambda: False) -> bool:
+        """Waits (1 ms sleeps) until the controller's ports are on the services; False when
+        ``stop()`` said so first."""
         until = time.monotonic() + timeout_s
         while not self.peer_connected():
+            if stop():
+                return False
             if time.monotonic() >= until:
                 raise PeerTimeout(f"the controller did not connect within {timeout_s} s")
             time.sleep(0.001)
         self._peer_found()
+        return True
 
     def try_recv(self) -> p.CommandSample | None:
         """The oldest unread command, validated, or None; a refused one raises :class:`Refused`."""
@@ -295,4 +300,11 @@ class PlantLink:
             slice_s = timeout_s - elapsed
             if not self.peer_seen:
                 slice_s = min(slice_s, _PEER_POLL_SLICE_S)
-            self.listener.timed_wait(iox2.Duration.from_secs_f64(slice_s))
+            try:
+                self.listener.timed_wait(iox2.Duration.from_secs_f64(slice_s))
+            except iox2.ListenerWaitError as e:
+                if "InterruptSignal" in repr(e):
+                    # A signal cut the wait short: hand control back, so the caller can look at
+                    # its termination flag.
+                    return None
+                raise LinkError(f"waiting for an event failed: {e!r}") from e

@@ -389,7 +389,8 @@ def run(cfg: RunConfig, stop: Stop) -> Outcome:
         grant = setup(cfg.cpu, cfg.fifo)
         for r in grant.refusals:
             print(f"plant-mujoco: {r}", file=sys.stderr)
-        link.wait_for_peer(cfg.peer_timeout_s)
+        if not link.wait_for_peer(cfg.peer_timeout_s, stop.is_set):
+            raise Interrupted(0)
         latency: list[int] = []
         lateness: list[int] = []
         step_ns: list[int] = []

@@ -130,6 +130,19 @@ def events(log: list[dict[str, Any]], kind: str) -> list[dict[str, Any]]:
     return [e for e in log if e["kind"] == kind]
 
 
+def wait_for_node(name: str, timeout_s: float = 20.0) -> None:
+    """Waits until an iceoryx2 node of this name is alive (the process opened its link)."""
+    until = time.monotonic() + timeout_s
+    while time.monotonic() < until:
+        for state in iox2.Node.list(iox2.ServiceType.Ipc, iox2.config.global_config()):
+            if isinstance(state, iox2.NodeState.Alive):
+                details = state._0.details
+                if details is not None and details.name.as_str() == name:
+                    return
+        time.sleep(0.01)
+    pytest.fail(f"no node {name} after {timeout_s} s")
+
+
 def services_named(rid: str) -> list[str]:
     """The iceoryx2 services of a run that are still on this machine."""
     names = []
@@ -204,6 +217,7 @@ def test_lockstep_plant_waits_for_a_restarted_controller(tmp_path: Path, procs: 
     # 20000 periods: several seconds of wall time, so the kill lands mid-run.
     pl = plant(procs, tmp_path, "p", rid, "--duration-s", "20", "--no-trajectory")
     rt1 = rt_loop(procs, tmp_path, "rt1", rid)
+    wait_for_node(f"grasp-plant-{rid}")
     time.sleep(1.0)
     assert pl.running() and rt1.running(), "the run ended before the kill"
     t_kill = rt1.kill9()
@@ -250,6 +264,7 @@ def test_controller_killed_mid_run_plant_holds_and_a_restarted_controller_resume
     rid = run_id("killctl")
     pl = plant(procs, tmp_path, "p", rid, "--mode", "realtime", "--duration-s", "4")
     rt1 = rt_loop(procs, tmp_path, "rt1", rid)
+    wait_for_node(f"grasp-plant-{rid}")
     time.sleep(1.8)
     assert pl.running() and rt1.running(), pl.stderr()
     t_kill = rt1.kill9()
@@ -282,6 +297,7 @@ def test_plant_killed_mid_run_controller_holds_and_a_restarted_plant_resumes(
     rid = run_id("killplant")
     ctl = rt_loop(procs, tmp_path, "rt", rid)
     p1 = plant(procs, tmp_path, "p1", rid, "--mode", "realtime", "--duration-s", "5")
+    wait_for_node(f"grasp-plant-{rid}")
     time.sleep(1.5)
     assert p1.running() and ctl.running(), p1.stderr()
     t_kill = p1.kill9()
@@ -299,6 +315,27 @@ def test_plant_killed_mid_run_controller_holds_and_a_restarted_plant_resumes(
     assert s["cycles"] == 1500 and s["contact_losses"] == 0, s
     assert s["late_commands"] < 750
     assert abs(float(rows(tmp_path / "p2" / "trajectory.csv")[-1]["x_m"]) - 0.3345) < 2e-3
+
+
+def test_sigterm_ends_the_plant_cleanly(tmp_path: Path, procs: list[Proc]) -> None:
+    rid = run_id("term")
+    ctl = rt_loop(procs, tmp_path, "rt", rid, "--wait", "event", "--plant-loss-timeout-s", "1")
+    pl = plant(procs, tmp_path, "p", rid, "--duration-s", "60", "--wait", "event")
+    wait_for_node(f"grasp-plant-{rid}")
+    time.sleep(1.0)
+    assert pl.running() and ctl.running(), pl.stderr()
+    pl.p.send_signal(signal.SIGTERM)
+    assert pl.wait(5.0) == 130, pl.stderr()
+    assert "stopped by signal" in pl.stderr()
+    ctl.wait_ok()
+    assert read_json(tmp_path / "rt.json")["end"] == "PlantGone"
+    assert services_named(rid) == []
+    # A plant told to stop while it waits for its controller stops too.
+    lone_id = run_id("lone")
+    lone = plant(procs, tmp_path, "lone", lone_id)
+    wait_for_node(f"grasp-plant-{lone_id}")
+    lone.p.send_signal(signal.SIGTERM)
+    assert lone.wait(5.0) == 130, lone.stderr()
 
 
 def test_a_plant_of_another_protocol_version_is_refused(tmp_path: Path, procs: list[Proc]) -> None:
