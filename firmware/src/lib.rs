@@ -19,4 +19,6 @@ pub mod data {
 
 pub mod console;
 pub mod probe;
+pub mod pilstack;
 pub mod stack;
+pub mod uart;
