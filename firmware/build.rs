@@ -24,6 +24,16 @@ fn main() {
         ),
         Err(e) => panic!("GRASP_PIL_TABLE {}: {e}", table.display()),
     }
+    // GRASP_PIL_POLICY=none builds the image with LQR alone (the demo's comparison run).
+    let policy = match env::var("GRASP_PIL_POLICY").as_deref() {
+        Ok("none") => "Some(GripPolicy::None)",
+        Ok("") | Err(_) => "None",
+        Ok(other) => panic!("GRASP_PIL_POLICY={other}: only 'none' (or unset) is known"),
+    };
+    if let Err(e) = fs::write(out.join("pil_policy.rs"), policy) {
+        panic!("writing pil_policy.rs: {e}");
+    }
+    println!("cargo:rerun-if-env-changed=GRASP_PIL_POLICY");
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");

@@ -7,10 +7,11 @@ use std::time::{Duration, Instant};
 
 use clap::{Parser, ValueEnum};
 use grasp_config::{Scenario, TimingMode};
+use grasp_demo::controller::{self, ControllerChoice};
 use grasp_demo::{plot, trajectory};
 use grasp_ipc::WaitMode;
 use grasp_records::{
-    ControllerKind, KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow,
+    KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow,
 };
 
 /// Runs SCENARIO end to end: starts the controller (rt-loop) and the plant (plant-sim) as two
@@ -46,6 +47,10 @@ struct Args {
     /// Pin the two processes to CPUs 0 and 1.
     #[arg(long)]
     pin: bool,
+    /// The controller: rt-loop on the host (f64), or the PIL firmware under QEMU (f32) through
+    /// grasp-bridge (builds the firmware for the scenario's gain table first).
+    #[arg(long, value_enum, default_value_t = ControllerChoice::Host)]
+    controller: ControllerChoice,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -147,6 +152,7 @@ fn make_gains(a: &Args, bin: &Path) -> Result<PathBuf, String> {
 
 fn run_once(
     a: &Args,
+    images: Option<&controller::Images>,
     bin: &Path,
     gains: &Path,
     s: &Scenario,
@@ -157,23 +163,21 @@ fn run_once(
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let run_id = grasp_ipc::unique_run_id();
     let wait = arg_name(&a.wait);
-    let mut ctl = Command::new(bin.join("rt-loop"));
-    ctl.arg(&a.scenario)
-        .args(["--run-id", &run_id, "--wait", &wait])
-        .arg("--gains")
-        .arg(gains)
-        .arg("--report")
-        .arg(dir.join("rt-report.json"))
-        .stdin(Stdio::null());
-    if lqr_alone {
-        ctl.args(["--policy", "none"]);
-    }
-    if a.pin {
-        ctl.args(["--cpu", "1"]);
-    }
-    let mut ctl = ctl
-        .spawn()
-        .map_err(|e| format!("starting {}: {e}", bin.join("rt-loop").display()))?;
+    let mut started = controller::start(
+        a.controller,
+        images,
+        &controller::Spec {
+            bin,
+            scenario: &a.scenario,
+            gains,
+            run_id: &run_id,
+            wait: &wait,
+            dir: &dir,
+            lqr_alone,
+            pin: a.pin,
+        },
+    )?;
+    let ctl = &mut started.child;
     let mut plant = Command::new(bin.join("plant-sim"));
     plant
         .arg(&a.scenario)
@@ -202,7 +206,7 @@ fn run_once(
     };
     // Generous: lockstep runs take well under a second per 1000 cycles here.
     let limit = Duration::from_secs_f64(60.0 + 3.0 * s.run.duration_s);
-    let (pc, cc) = wait_pair(&mut plant, &mut ctl, limit);
+    let (pc, cc) = wait_pair(&mut plant, ctl, limit);
     match (pc, cc) {
         (Ok(0), Ok(0)) => {}
         (p, c) => {
@@ -339,9 +343,18 @@ fn main() -> ExitCode {
             }
         },
     };
-    let runs = make_gains(&a, &bin).and_then(|g| {
-        run_once(&a, &bin, &g, &s, "optimized", false)
-            .and_then(|o| run_once(&a, &bin, &g, &s, "unoptimized", true).map(|u| (o, u)))
+    let images = match a.controller {
+        ControllerChoice::Host => Ok(None),
+        ControllerChoice::Mcu => make_gains(&a, &bin)
+            .and_then(|_| controller::build_images(&bin, &a.scenario, &a.out).map(Some)),
+    };
+    let runs = images.and_then(|img| {
+        let img = img.as_ref();
+        make_gains(&a, &bin).and_then(|g| {
+            run_once(&a, img, &bin, &g, &s, "optimized", false).and_then(|o| {
+                run_once(&a, img, &bin, &g, &s, "unoptimized", true).map(|u| (o, u))
+            })
+        })
     });
     let (opt, unopt) = match runs {
         Ok(r) => r,
@@ -352,7 +365,7 @@ fn main() -> ExitCode {
     };
     let mut summary = Summary {
         scenario: s.name.clone(),
-        controller: ControllerKind::Host,
+        controller: a.controller.kind(),
         gains: a.out.join("gains.json"),
         optimized: figures(&s, &opt),
         unoptimized: figures(&s, &unopt),

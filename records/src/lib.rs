@@ -706,6 +706,8 @@ pub enum ControllerKind {
     /// rt-loop on the host, f64.
     #[default]
     Host,
+    /// The PIL firmware (f32) on QEMU's mps2-an386 through grasp-bridge.
+    McuQemu,
 }
 
 /// `summary.json`: grasp-demo's figures of a scenario, with and without contact optimization.

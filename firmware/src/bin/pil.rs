@@ -14,13 +14,15 @@
 use cortex_m_rt::{entry, exception};
 use grasp_core::controller::{ControlOutput, Controller, ControllerSpec};
 use grasp_core::gains::GainTable;
-#[allow(unused_imports)]
 use grasp_core::policy::GripPolicy;
 use grasp_fw::{pilstack, probe, uart};
 use pil_proto::{CommandFrame, ErrorCounts, Frame, FrameError, Hello, Stats, STEP_REFUSED};
 
 /// The gain table this image was built with.
 const TABLE: GainTable = include!(concat!(env!("OUT_DIR"), "/pil_table.rs"));
+
+/// The policy override this image was built with (`GRASP_PIL_POLICY=none`: LQR alone).
+const POLICY: Option<GripPolicy> = include!(concat!(env!("OUT_DIR"), "/pil_policy.rs"));
 
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
@@ -81,7 +83,11 @@ fn main() -> ! {
     // The markers' own cost: one back-to-back pair before any step (see probe).
     probe::step_begin();
     probe::step_end();
-    let Some(ctrl) = build(&TABLE.spec) else {
+    let spec = ControllerSpec {
+        policy: POLICY.unwrap_or(TABLE.spec.policy),
+        ..TABLE.spec
+    };
+    let Some(ctrl) = build(&spec) else {
         cortex_m::asm::udf()
     };
     let Some(mut rx) = uart::open() else {

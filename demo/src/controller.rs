@@ -1,0 +1,211 @@
+//! Which controller answers the plant: rt-loop on the host (f64), or the PIL firmware
+//! (f32, Cortex-M4F under QEMU) through grasp-bridge. Both open the controller side of the same
+//! iceoryx2 link; plant-sim cannot tell them apart.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::ValueEnum;
+use grasp_records::ControllerKind;
+
+/// `--controller`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ControllerChoice {
+    /// rt-loop on the host, f64.
+    Host,
+    /// The PIL firmware under QEMU (mps2-an386), f32, through grasp-bridge.
+    Mcu,
+}
+
+impl ControllerChoice {
+    /// The `controller` field of summary.json.
+    pub fn kind(self) -> ControllerKind {
+        match self {
+            Self::Host => ControllerKind::Host,
+            Self::Mcu => ControllerKind::McuQemu,
+        }
+    }
+}
+
+/// The firmware images of a scenario: with its grip policy, and with LQR alone.
+#[derive(Clone, Debug)]
+pub struct Images {
+    /// Built with the scenario's policy.
+    pub optimized: PathBuf,
+    /// Built with `GRASP_PIL_POLICY=none`.
+    pub lqr_alone: PathBuf,
+}
+
+/// The firmware workspace (next to this crate in the repository).
+fn firmware_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware")
+}
+
+/// Builds the PIL image twice for the scenario's gain table (`grasp-design gains --rust`).
+pub fn build_images(bin: &Path, scenario: &Path, out: &Path) -> Result<Images, String> {
+    let table = out.join("gains_table.rs");
+    let exe = bin.join("grasp-design");
+    let o = Command::new(&exe)
+        .arg("gains")
+        .arg(scenario)
+        .arg("--rust")
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("starting {}: {e}", exe.display()))?;
+    if !o.status.success() {
+        return Err(format!(
+            "gain table: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        ));
+    }
+    std::fs::write(&table, &o.stdout).map_err(|e| format!("{}: {e}", table.display()))?;
+    let table = std::fs::canonicalize(&table).map_err(|e| e.to_string())?;
+    let fw = firmware_dir();
+    let build = |policy: &str, name: &str| -> Result<PathBuf, String> {
+        eprintln!("grasp-demo: building the PIL firmware ({name})");
+        let st = Command::new("cargo")
+            .args(["build", "-q", "--release", "--bin", "grasp-fw-pil"])
+            .current_dir(&fw)
+            .env_remove("CARGO_TARGET_DIR")
+            .env("GRASP_PIL_TABLE", &table)
+            .env("GRASP_PIL_POLICY", policy)
+            .stdin(Stdio::null())
+            .status()
+            .map_err(|e| format!("cargo build in {}: {e}", fw.display()))?;
+        if !st.success() {
+            return Err(format!("building the PIL firmware failed ({st})"));
+        }
+        let elf = out.join(name);
+        std::fs::copy(
+            fw.join("target/thumbv7em-none-eabihf/release/grasp-fw-pil"),
+            &elf,
+        )
+        .map_err(|e| format!("{}: {e}", elf.display()))?;
+        Ok(elf)
+    };
+    Ok(Images {
+        optimized: build("", "grasp-fw-pil.elf")?,
+        lqr_alone: build("none", "grasp-fw-pil-lqr.elf")?,
+    })
+}
+
+/// A started controller: the process the demo waits for (rt-loop or grasp-bridge) and, for the
+/// MCU, QEMU (killed when this is dropped).
+pub struct Started {
+    /// rt-loop or grasp-bridge.
+    pub child: Child,
+    qemu: Option<Child>,
+}
+
+impl Drop for Started {
+    fn drop(&mut self) {
+        if let Some(q) = self.qemu.as_mut() {
+            let _ = q.kill();
+            let _ = q.wait();
+        }
+    }
+}
+
+/// What a controller run needs.
+pub struct Spec<'a> {
+    /// rt-loop / grasp-bridge folder.
+    pub bin: &'a Path,
+    /// Scenario file.
+    pub scenario: &'a Path,
+    /// Gains file (rt-loop).
+    pub gains: &'a Path,
+    /// Run id.
+    pub run_id: &'a str,
+    /// `--wait` value.
+    pub wait: &'a str,
+    /// The run's folder (reports, the serial socket).
+    pub dir: &'a Path,
+    /// LQR alone.
+    pub lqr_alone: bool,
+    /// Pin to CPU 1.
+    pub pin: bool,
+}
+
+/// Starts the chosen controller for one run.
+pub fn start(
+    choice: ControllerChoice,
+    images: Option<&Images>,
+    s: &Spec<'_>,
+) -> Result<Started, String> {
+    let report = s.dir.join("rt-report.json");
+    match (choice, images) {
+        (ControllerChoice::Host, _) => {
+            let mut ctl = Command::new(s.bin.join("rt-loop"));
+            ctl.arg(s.scenario)
+                .args(["--run-id", s.run_id, "--wait", s.wait])
+                .arg("--gains")
+                .arg(s.gains)
+                .arg("--report")
+                .arg(&report)
+                .stdin(Stdio::null());
+            if s.lqr_alone {
+                ctl.args(["--policy", "none"]);
+            }
+            if s.pin {
+                ctl.args(["--cpu", "1"]);
+            }
+            let child = ctl
+                .spawn()
+                .map_err(|e| format!("starting {}: {e}", s.bin.join("rt-loop").display()))?;
+            Ok(Started { child, qemu: None })
+        }
+        (ControllerChoice::Mcu, None) => Err("the PIL firmware was not built".into()),
+        (ControllerChoice::Mcu, Some(img)) => {
+            let sock = s.dir.join("pil.sock");
+            let _ = std::fs::remove_file(&sock);
+            let elf = if s.lqr_alone {
+                &img.lqr_alone
+            } else {
+                &img.optimized
+            };
+            let qemu = Command::new("qemu-system-arm")
+                .args(["-cpu", "cortex-m4", "-machine", "mps2-an386"])
+                .args(["-display", "none", "-monitor", "none"])
+                .arg("-serial")
+                .arg(format!("unix:{},server=on,wait=on", sock.display()))
+                .arg("-kernel")
+                .arg(elf)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .map_err(|e| format!("starting qemu-system-arm: {e}"))?;
+            let mut started = Started {
+                child: Command::new("true")
+                    .spawn()
+                    .map_err(|e| format!("spawn: {e}"))?,
+                qemu: Some(qemu),
+            };
+            let _ = started.child.wait();
+            let t0 = Instant::now();
+            while !sock.exists() && t0.elapsed() < Duration::from_secs(10) {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let mut b = Command::new(s.bin.join("grasp-bridge"));
+            b.arg(s.scenario)
+                .args(["--run-id", s.run_id, "--wait", s.wait])
+                .arg("--serial")
+                .arg(&sock)
+                .arg("--report")
+                .arg(&report)
+                .arg("--pil-report")
+                .arg(s.dir.join("pil-report.json"))
+                // Emulation is slow and shares the CPUs: in lock-step only a lost frame is late.
+                .args(["--answer-timeout-ms", "3000"])
+                .stdin(Stdio::null());
+            if s.lqr_alone {
+                b.args(["--policy", "none"]);
+            }
+            started.child = b
+                .spawn()
+                .map_err(|e| format!("starting {}: {e}", s.bin.join("grasp-bridge").display()))?;
+            Ok(started)
+        }
+    }
+}
