@@ -257,7 +257,9 @@ impl Bridge {
         let f = match got {
             Ok(f) => f,
             Err(FrameError::Version { expected, found }) => {
-                self.counters.errors.count(FrameError::Version { expected, found });
+                self.counters
+                    .errors
+                    .count(FrameError::Version { expected, found });
                 return Some(Out::Fatal(Fatal::FirmwareVersion {
                     bridge: expected,
                     firmware: found,
@@ -330,8 +332,7 @@ impl Bridge {
     /// sample.
     pub fn on_tick(&mut self, now_ns: u64) -> Option<Out> {
         let sent = self.pending.and_then(|p| p.sent_ns)?;
-        if self.phase == Phase::Ready && now_ns.saturating_sub(sent) >= self.cfg.answer_timeout_ns
-        {
+        if self.phase == Phase::Ready && now_ns.saturating_sub(sent) >= self.cfg.answer_timeout_ns {
             self.counters.holds_timeout += 1;
             return self.hold();
         }
@@ -394,7 +395,9 @@ mod tests {
         let mut sut = ready();
         sut.on_sensor(sample(5), 0);
         let out = sut.on_frame(Ok(answer(5, 1.5)), 10);
-        let Some(Out::ToPlant(c)) = out else { panic!("{out:?}") };
+        let Some(Out::ToPlant(c)) = out else {
+            panic!("{out:?}")
+        };
         assert_eq!((c.seq, c.forces_n, c.flags), (5, [1.5; 4], 0));
         assert_eq!(sut.on_frame(Ok(answer(5, 1.5)), 11), None);
         assert_eq!(sut.counters.stale_answers, 1);
@@ -407,15 +410,22 @@ mod tests {
         sut.on_frame(Ok(answer(1, 2.0)), 1);
         sut.on_sensor(sample(2), 2);
         let out = sut.on_frame(Err(FrameError::Crc), 3);
-        let Some(Out::ToPlant(c)) = out else { panic!("{out:?}") };
+        let Some(Out::ToPlant(c)) = out else {
+            panic!("{out:?}")
+        };
         assert_eq!((c.seq, c.forces_n, c.flags), (2, [2.0; 4], SAFE_HOLD_FLAG));
         sut.on_sensor(sample(3), 4);
         assert_eq!(sut.on_tick(500), None);
-        let Some(Out::ToPlant(c)) = sut.on_tick(1_004) else { panic!() };
+        let Some(Out::ToPlant(c)) = sut.on_tick(1_004) else {
+            panic!()
+        };
         assert_eq!((c.seq, c.flags), (3, SAFE_HOLD_FLAG));
         assert_eq!(sut.on_frame(Ok(answer(3, 9.0)), 1_100), None);
         let k = sut.counters;
-        assert_eq!((k.holds, k.holds_bad_frame, k.holds_timeout, k.errors.crc), (2, 1, 1, 1));
+        assert_eq!(
+            (k.holds, k.holds_bad_frame, k.holds_timeout, k.errors.crc),
+            (2, 1, 1, 1)
+        );
     }
 
     #[test]
@@ -433,20 +443,38 @@ mod tests {
     #[test]
     fn another_version_another_scenario_or_a_refusal_ends_the_run_naming_both() {
         let mut sut = ready();
-        let out = sut.on_frame(Err(FrameError::Version { expected: 1, found: 3 }), 0);
+        let out = sut.on_frame(
+            Err(FrameError::Version {
+                expected: 1,
+                found: 3,
+            }),
+            0,
+        );
         let Some(Out::Fatal(f)) = out else { panic!() };
         assert_eq!(
             f.to_string(),
             "PIL protocol version mismatch: the firmware speaks version 3, this bridge version 1"
         );
-        let Some(Out::Fatal(f)) = sut.on_frame(Ok(Frame::Refuse { found: 2 }), 0) else { panic!() };
-        assert!(f.to_string().contains("(version 1) refused a frame of version 2"), "{f}");
+        let Some(Out::Fatal(f)) = sut.on_frame(Ok(Frame::Refuse { found: 2 }), 0) else {
+            panic!()
+        };
+        assert!(
+            f.to_string()
+                .contains("(version 1) refused a frame of version 2"),
+            "{f}"
+        );
         let mut sut = Bridge::new(Config {
             answer_timeout_ns: 1,
             design_digest: DIGEST,
         });
         sut.on_connected();
         let out = sut.on_frame(Ok(hello(99)), 0);
-        assert!(matches!(out, Some(Out::Fatal(Fatal::Digest { expected: DIGEST, found: 99 }))));
+        assert!(matches!(
+            out,
+            Some(Out::Fatal(Fatal::Digest {
+                expected: DIGEST,
+                found: 99
+            }))
+        ));
     }
 }

@@ -231,7 +231,7 @@ fn quantiles(h: &Histogram<u64>, scale: f64) -> rec::Quantiles {
 }
 
 enum End {
-    EndOfRun,
+    RunOver,
     Signal,
     Fatal,
 }
@@ -243,11 +243,15 @@ fn main() -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(2, e),
     };
-    if !(a.answer_timeout_ms.is_finite() && a.answer_timeout_ms > 0.0 && a.answer_timeout_ms < 1e6)
-        || !(a.connect_timeout_s.is_finite() && a.connect_timeout_s > 0.0 && a.connect_timeout_s < 1e6)
+    let in_range = |v: f64| v.is_finite() && v > 0.0 && v < 1e6;
+    if !in_range(a.answer_timeout_ms)
+        || !in_range(a.connect_timeout_s)
         || !(0.0..=1.0).contains(&a.corrupt_rate)
     {
-        return fail(2, "--answer-timeout-ms, --connect-timeout-s or --corrupt-rate out of range");
+        return fail(
+            2,
+            "--answer-timeout-ms, --connect-timeout-s or --corrupt-rate out of range",
+        );
     }
     let stop = match rt::termination_flag() {
         Ok(f) => f,
@@ -296,7 +300,11 @@ fn main() -> ExitCode {
             } else if now.saturating_sub(lost_since) > connect_timeout_ns {
                 return fail(
                     3,
-                    format!("no QEMU on {} for {} s", a.serial.display(), a.connect_timeout_s),
+                    format!(
+                        "no QEMU on {} for {} s",
+                        a.serial.display(),
+                        a.connect_timeout_s
+                    ),
                 );
             } else {
                 std::thread::sleep(Duration::from_millis(5));
@@ -309,7 +317,7 @@ fn main() -> ExitCode {
             link.recv_timeout(Duration::from_millis(1))
         };
         match got {
-            Ok(Some(s)) if s.is_end_of_run() => break End::EndOfRun,
+            Ok(Some(s)) if s.is_end_of_run() => break End::RunOver,
             Ok(Some(s)) => {
                 let t = rt::monotonic_ns();
                 first_sample.get_or_insert(t);
@@ -317,7 +325,7 @@ fn main() -> ExitCode {
                 outs.extend(bridge.on_sensor(s, t));
             }
             Ok(None) => {}
-            Err(LinkError::PeerGone) => break End::EndOfRun,
+            Err(LinkError::PeerGone) => break End::RunOver,
             Err(LinkError::Decode(e)) => {
                 eprintln!("grasp-bridge: refusing a plant sample: {e}");
                 if matches!(e, grasp_ipc::DecodeError::VersionMismatch { .. }) {
@@ -410,7 +418,11 @@ fn main() -> ExitCode {
     }
     let k = bridge.counters;
     let answered = k.answers.saturating_sub(k.step_refused);
-    let samples_per_s = if wall_s > 0.0 { answered as f64 / wall_s } else { 0.0 };
+    let samples_per_s = if wall_s > 0.0 {
+        answered as f64 / wall_s
+    } else {
+        0.0
+    };
     let inj = serial.inject.injected;
     let pil = PilRecord {
         scenario: scenario.name.clone(),
@@ -497,7 +509,7 @@ fn main() -> ExitCode {
         pil.round_trip_us.p50, pil.round_trip_us.p99, pil.round_trip_us.max, samples_per_s
     );
     match end {
-        End::EndOfRun => ExitCode::SUCCESS,
+        End::RunOver => ExitCode::SUCCESS,
         End::Signal => ExitCode::from(130),
         End::Fatal => ExitCode::from(4),
     }

@@ -10,9 +10,7 @@ use grasp_config::{Scenario, TimingMode};
 use grasp_demo::controller::{self, ControllerChoice};
 use grasp_demo::{plot, trajectory};
 use grasp_ipc::WaitMode;
-use grasp_records::{
-    KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow,
-};
+use grasp_records::{KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow};
 
 /// Runs SCENARIO end to end: starts the controller (rt-loop) and the plant (plant-sim) as two
 /// processes over iceoryx2, once with the scenario's grip policy ("optimized") and once with no
@@ -351,9 +349,8 @@ fn main() -> ExitCode {
     let runs = images.and_then(|img| {
         let img = img.as_ref();
         make_gains(&a, &bin).and_then(|g| {
-            run_once(&a, img, &bin, &g, &s, "optimized", false).and_then(|o| {
-                run_once(&a, img, &bin, &g, &s, "unoptimized", true).map(|u| (o, u))
-            })
+            run_once(&a, img, &bin, &g, &s, "optimized", false)
+                .and_then(|o| run_once(&a, img, &bin, &g, &s, "unoptimized", true).map(|u| (o, u)))
         })
     });
     let (opt, unopt) = match runs {

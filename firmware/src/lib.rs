@@ -18,7 +18,7 @@ pub mod data {
 }
 
 pub mod console;
-pub mod probe;
 pub mod pilstack;
+pub mod probe;
 pub mod stack;
 pub mod uart;

@@ -65,10 +65,7 @@ pub fn open() -> Option<Consumer<'static, u8, RX_QUEUE>> {
     let (p, c) = q.split();
     cortex_m::interrupt::free(|cs| PRODUCER.borrow(cs).replace(Some(p)));
     write(UART0_BASE + BAUDDIV, 16);
-    write(
-        UART0_BASE + CTRL,
-        CTRL_TX_EN | CTRL_RX_EN | CTRL_RX_INTEN,
-    );
+    write(UART0_BASE + CTRL, CTRL_TX_EN | CTRL_RX_EN | CTRL_RX_INTEN);
     write(NVIC_ISER0, 1 << UART0_RX_IRQ);
     Some(c)
 }
@@ -81,11 +78,9 @@ pub fn on_rx_interrupt() {
     write(UART0_BASE + INTCLEAR, INT_RX);
     while read(STATE) & STATE_RX_FULL != 0 {
         let b = (read(DATA) & 0xFF) as u8;
-        let stored = cortex_m::interrupt::free(|cs| {
-            match PRODUCER.borrow(cs).try_borrow_mut() {
-                Ok(mut p) => p.as_mut().is_some_and(|p| p.enqueue(b).is_ok()),
-                Err(_) => false,
-            }
+        let stored = cortex_m::interrupt::free(|cs| match PRODUCER.borrow(cs).try_borrow_mut() {
+            Ok(mut p) => p.as_mut().is_some_and(|p| p.enqueue(b).is_ok()),
+            Err(_) => false,
         });
         if !stored {
             OVERRUNS.fetch_add(1, Ordering::Relaxed);
