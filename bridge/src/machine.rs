@@ -10,6 +10,8 @@
 //! * A missed answer (a bad frame received while waiting, or no answer within the answer
 //!   timeout) is answered with a safe hold: the last command repeated, flagged
 //!   `SAFE_HOLD_FLAG`, naming the pending sample. The plant applies it like an answer.
+//!   Before the firmware's first answer there is no command to hold (repeating the zero
+//!   command would open the grip): the sample is sent to the firmware again instead.
 //! * A frame of another protocol version, a refusal from the firmware or a firmware built
 //!   for another scenario ends the run ([`Fatal`]).
 
@@ -119,6 +121,8 @@ pub struct Counters {
     pub hellos: u64,
     /// Steps the firmware's controller refused.
     pub step_refused: u64,
+    /// Missed answers before the firmware's first answer: the sample was sent again.
+    pub retried: u64,
     /// Receive errors on the bridge's side, by kind.
     pub errors: ErrorCounts,
 }
@@ -240,6 +244,12 @@ impl Bridge {
         Some(Out::ToFirmware(Frame::Sensor(sensor_frame(&p.sample))))
     }
 
+    /// No command to hold yet: the pending sample goes to the firmware again.
+    fn retry(&mut self, now_ns: u64) -> Option<Out> {
+        self.counters.retried += 1;
+        self.send_pending(now_ns)
+    }
+
     fn hold(&mut self) -> Option<Out> {
         let p = self.pending.take()?;
         self.counters.holds += 1;
@@ -269,6 +279,9 @@ impl Bridge {
                 self.counters.errors.count(e);
                 let sent = self.pending.is_some_and(|p| p.sent_ns.is_some());
                 if sent && self.phase == Phase::Ready {
+                    if self.last.is_none() {
+                        return self.retry(now_ns);
+                    }
                     self.counters.holds_bad_frame += 1;
                     return self.hold();
                 }
@@ -333,6 +346,9 @@ impl Bridge {
     pub fn on_tick(&mut self, now_ns: u64) -> Option<Out> {
         let sent = self.pending.and_then(|p| p.sent_ns)?;
         if self.phase == Phase::Ready && now_ns.saturating_sub(sent) >= self.cfg.answer_timeout_ns {
+            if self.last.is_none() {
+                return self.retry(now_ns);
+            }
             self.counters.holds_timeout += 1;
             return self.hold();
         }
@@ -426,6 +442,36 @@ mod tests {
             (k.holds, k.holds_bad_frame, k.holds_timeout, k.errors.crc),
             (2, 1, 1, 1)
         );
+    }
+
+    #[test]
+    fn before_the_first_answer_a_missed_sample_is_sent_again_not_held_at_zero() {
+        let mut sut = ready();
+        assert!(sut.on_sensor(sample(0), 0).is_some());
+        let out = sut.on_tick(1_000);
+        assert!(
+            matches!(out, Some(Out::ToFirmware(Frame::Sensor(s))) if s.seq == 0),
+            "{out:?}"
+        );
+        let out = sut.on_frame(Err(FrameError::Crc), 1_500);
+        assert!(matches!(out, Some(Out::ToFirmware(Frame::Sensor(s))) if s.seq == 0));
+        // The late answer to the first send still answers the sample.
+        let Some(Out::ToPlant(c)) = sut.on_frame(Ok(answer(0, 4.0)), 1_600) else {
+            panic!()
+        };
+        assert_eq!((c.seq, c.forces_n, c.flags), (0, [4.0; 4], 0));
+        assert_eq!(sut.on_frame(Ok(answer(0, 4.0)), 1_700), None);
+        let k = sut.counters;
+        assert_eq!(
+            (k.retried, k.holds, k.sensor_frames, k.stale_answers),
+            (2, 0, 3, 1)
+        );
+        // From then on a miss is a hold of that command.
+        sut.on_sensor(sample(1), 2_000);
+        let Some(Out::ToPlant(c)) = sut.on_tick(3_000) else {
+            panic!()
+        };
+        assert_eq!((c.seq, c.forces_n, c.flags), (1, [4.0; 4], SAFE_HOLD_FLAG));
     }
 
     #[test]
