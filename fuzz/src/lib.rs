@@ -18,17 +18,23 @@
 //! * [`supervisor`] - rt-loop's supervisor driven by any sequence of samples, undecodable
 //!   samples, clock ticks, plant losses and returns: every command it asks to send validates
 //!   (finite numbers), safe holds carry the safe-hold flag, and its counters stay consistent.
+//! * [`pil_decode`] - the PIL firmware's frame decoder (`pil-proto`, COBS + CRC-16) on any
+//!   bytes, whole or byte by byte: it never panics; a frame it accepts re-encodes to exactly
+//!   the bytes it was decoded from (so a corrupted frame is never taken for another); after
+//!   any garbage the receiver resynchronises at the next delimiter; a valid frame with bytes
+//!   flipped, dropped or inserted is never accepted as that frame.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
 
 use std::sync::OnceLock;
 
+use grasp_config::{FaultSpec, Scenario};
 use grasp_core::controller::{Controller, ControllerSpec, StepError};
 use grasp_core::gains::PAPER;
 use grasp_core::minmax::{lines_from_geometry, solve, MinMax};
 use grasp_core::policy::{GripLimits, GripPolicy};
-use grasp_config::{FaultSpec, Scenario};
 use grasp_ipc::SAFE_HOLD_FLAG;
 use grasp_ipc::{CommandSample, Header, SensorSample};
+use pil_proto::{CommandFrame, ErrorCounts, Frame, Hello, SensorFrame, Stats, MAX_WIRE};
 use rt_loop::supervisor::{Action, Limits, Reject, Supervisor, SupervisorConfig};
 
 /// Reads inputs from the fuzzer's bytes (zeros once they run out).
@@ -521,4 +527,174 @@ mod tests {
         assert!(Scenario::parse(&text).is_ok());
         scenario_parse(text.as_bytes());
     }
+}
+
+/// A frame of any kind with fields from the fuzzer's bytes (raw bits, NaNs included).
+fn pil_frame(b: &mut Bytes<'_>) -> Frame {
+    let f32s = |b: &mut Bytes<'_>| f32::from_bits(u32::from_le_bytes(b.array()));
+    let errors = |b: &mut Bytes<'_>| ErrorCounts {
+        too_long: u16::from_le_bytes(b.array()),
+        cobs: u16::from_le_bytes(b.array()),
+        crc: u16::from_le_bytes(b.array()),
+        length: u16::from_le_bytes(b.array()),
+        kind: u16::from_le_bytes(b.array()),
+        version: u16::from_le_bytes(b.array()),
+        overrun: u16::from_le_bytes(b.array()),
+    };
+    match b.u8() % 6 {
+        0 => Frame::Sensor(SensorFrame {
+            seq: u32::from_le_bytes(b.array()),
+            time_ns: u64::from_le_bytes(b.array()),
+            state: core::array::from_fn(|_| f32s(b)),
+            contact_flags: u32::from_le_bytes(b.array()),
+        }),
+        1 => Frame::Command(CommandFrame {
+            seq: u32::from_le_bytes(b.array()),
+            time_ns: u64::from_le_bytes(b.array()),
+            forces_n: core::array::from_fn(|_| f32s(b)),
+            equilibrating_n: core::array::from_fn(|_| f32s(b)),
+            k_n: f32s(b),
+            theta_before_rad: core::array::from_fn(|_| f32s(b)),
+            theta_rad: core::array::from_fn(|_| f32s(b)),
+            grip_status: b.u8(),
+            k_source: b.u8(),
+            force_limited: b.u8(),
+            flags: b.u8(),
+            errors: errors(b),
+        }),
+        2 => Frame::Hello(Hello {
+            design_digest: u64::from_le_bytes(b.array()),
+            boot: u32::from_le_bytes(b.array()),
+        }),
+        3 => Frame::Refuse { found: b.u8() },
+        4 => Frame::StatsRequest,
+        _ => Frame::Stats(Stats {
+            answered: u32::from_le_bytes(b.array()),
+            stack_bytes: u32::from_le_bytes(b.array()),
+            errors: errors(b),
+        }),
+    }
+}
+
+/// The wire bytes of `f` (delimiter included).
+fn pil_wire(f: &Frame) -> Vec<u8> {
+    let mut out = [0u8; MAX_WIRE];
+    let n = pil_proto::encode(f, &mut out);
+    out.get(..n).unwrap_or(&[]).to_vec()
+}
+
+/// Frames are compared by their bytes: a NaN field is not equal to itself.
+fn same_frame(a: &Frame, b: &Frame) -> bool {
+    pil_wire(a) == pil_wire(b)
+}
+
+/// Whole-frame decode of `wire` (without its delimiter): no panic, and an accepted frame
+/// re-encodes to exactly these bytes.
+fn pil_check_whole(wire: &[u8]) -> Option<Frame> {
+    match pil_proto::decode(wire) {
+        Ok(f) => {
+            let again = pil_wire(&f);
+            assert_eq!(
+                again.split_last().map(|(_, body)| body),
+                Some(wire),
+                "{f:?} was decoded from bytes it does not encode to"
+            );
+            Some(f)
+        }
+        Err(e) => {
+            let _ = e.to_string();
+            None
+        }
+    }
+}
+
+/// Byte-by-byte receive of `bytes`: no panic, every accepted frame re-encodes to the bytes
+/// since the previous delimiter, and a valid frame after them is received intact.
+fn pil_check_stream(bytes: &[u8], then: &Frame) {
+    let mut d = pil_proto::Decoder::new();
+    let mut since = Vec::new();
+    for &byte in bytes {
+        let got = d.push(byte);
+        if byte != 0 {
+            since.push(byte);
+            assert!(got.is_none(), "a result before a delimiter");
+            continue;
+        }
+        if let Some(Ok(f)) = &got {
+            let again = pil_wire(f);
+            assert_eq!(
+                again.split_last().map(|(_, b)| b),
+                Some(&since[..]),
+                "{f:?}"
+            );
+        }
+        if since.is_empty() {
+            assert!(got.is_none(), "an empty frame gave {got:?}");
+        } else {
+            assert!(got.is_some(), "a delimited frame gave nothing");
+        }
+        since.clear();
+    }
+    // Resynchronisation: one delimiter ends whatever came before; the next frame is intact.
+    let _ = d.push(0);
+    let wire = pil_wire(then);
+    let got: Vec<_> = wire.iter().filter_map(|&b| d.push(b)).collect();
+    match got.as_slice() {
+        [Ok(f)] => assert!(same_frame(f, then), "{f:?} != {then:?}"),
+        other => panic!("after resynchronising, {then:?} was received as {other:?}"),
+    }
+}
+
+/// The PIL frame decoder on any bytes (see the crate documentation).
+pub fn pil_decode(data: &[u8]) {
+    let mut b = Bytes::new(data);
+    let mode = b.u8();
+    let frame = pil_frame(&mut b);
+    let rest = data.get(b.pos.min(data.len())..).unwrap_or(&[]);
+    if mode % 2 == 0 {
+        // Arbitrary bytes as one frame and as a stream.
+        let _ = pil_check_whole(rest);
+        let _ = pil_check_whole(data);
+        pil_check_stream(data, &frame);
+        return;
+    }
+    // A valid frame, then corrupted by the remaining bytes: (position, action) pairs.
+    let wire = pil_wire(&frame);
+    let body = wire.split_last().map_or(&[][..], |(_, body)| body);
+    let decoded = pil_check_whole(body);
+    assert!(
+        decoded.as_ref().is_some_and(|f| same_frame(f, &frame)),
+        "{frame:?} did not survive its own encoding"
+    );
+    let mut bad = body.to_vec();
+    let edits = 1 + usize::from(mode / 2 % 4);
+    for _ in 0..edits {
+        let at = usize::from(u16::from_le_bytes(b.array())) % bad.len().max(1);
+        let op = b.u8();
+        match op % 3 {
+            0 => {
+                if let Some(x) = bad.get_mut(at) {
+                    *x ^= 1 << (op / 3 % 8);
+                }
+            }
+            1 => {
+                if at < bad.len() {
+                    bad.remove(at);
+                }
+            }
+            _ => bad.insert(at.min(bad.len()), b.u8()),
+        }
+    }
+    if bad != body {
+        if let Some(f) = pil_check_whole(&bad) {
+            assert!(
+                !same_frame(&f, &frame),
+                "a corrupted {frame:?} was accepted as itself"
+            );
+        }
+    }
+    let mut stream = bad;
+    stream.push(0);
+    stream.extend_from_slice(rest);
+    pil_check_stream(&stream, &frame);
 }

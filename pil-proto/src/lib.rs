@@ -465,10 +465,14 @@ pub fn encode(frame: &Frame, out: &mut [u8; MAX_WIRE]) -> usize {
     encode_with_version(frame, VERSION, out)
 }
 
-/// Decodes one frame's bytes (COBS-encoded, without the delimiter).
+/// Decodes one frame's bytes (COBS-encoded, without the delimiter). A 0x00 byte (a delimiter)
+/// inside is a COBS error: only the canonical encoding of a frame is accepted.
 pub fn decode(wire: &[u8]) -> Result<Frame, FrameError> {
     if wire.len() > MAX_WIRE - 1 {
         return Err(FrameError::TooLong);
+    }
+    if wire.contains(&0) {
+        return Err(FrameError::Cobs);
     }
     let mut raw = [0u8; MAX_WIRE];
     let n = cobs::decode(wire, &mut raw).map_err(|_| FrameError::Cobs)?;
@@ -691,6 +695,17 @@ mod tests {
             e.to_string(),
             "PIL protocol version mismatch: this side speaks version 1, the frame is version 2"
         );
+    }
+
+    #[test]
+    fn a_delimiter_inside_the_bytes_of_a_frame_is_a_cobs_error() {
+        let (w, n) = wire(&Frame::Refuse { found: 135 });
+        let mut bad = vec![0u8];
+        bad.extend_from_slice(&w[..n - 1]);
+        assert_eq!(decode(&bad), Err(FrameError::Cobs));
+        bad.rotate_left(1);
+        assert_eq!(decode(&bad), Err(FrameError::Cobs));
+        assert_eq!(decode(&w[..n - 1]), Ok(Frame::Refuse { found: 135 }));
     }
 
     #[test]

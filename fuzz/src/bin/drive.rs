@@ -14,12 +14,13 @@ use std::time::{Duration, Instant};
 
 type Check = fn(&[u8]);
 
-const TARGETS: [(&str, Check); 5] = [
+const TARGETS: [(&str, Check); 6] = [
     ("minmax", grasp_fuzz::minmax),
     ("controller_step", grasp_fuzz::controller_step),
     ("scenario_parse", grasp_fuzz::scenario_parse),
     ("decode", grasp_fuzz::decode),
     ("supervisor", grasp_fuzz::supervisor),
+    ("pil_decode", grasp_fuzz::pil_decode),
 ];
 
 struct Rng(u64);
