@@ -651,7 +651,7 @@ pub fn pil_decode(data: &[u8]) {
     let mode = b.u8();
     let frame = pil_frame(&mut b);
     let rest = data.get(b.pos.min(data.len())..).unwrap_or(&[]);
-    if mode % 2 == 0 {
+    if mode.is_multiple_of(2) {
         // Arbitrary bytes as one frame and as a stream.
         let _ = pil_check_whole(rest);
         let _ = pil_check_whole(data);

@@ -471,8 +471,11 @@ pub fn decode(wire: &[u8]) -> Result<Frame, FrameError> {
     if wire.len() > MAX_WIRE - 1 {
         return Err(FrameError::TooLong);
     }
-    if wire.contains(&0) {
-        return Err(FrameError::Cobs);
+    // A plain loop: `contains` brings a word-at-a-time search, 500 bytes of flash.
+    for &b in wire {
+        if b == 0 {
+            return Err(FrameError::Cobs);
+        }
     }
     let mut raw = [0u8; MAX_WIRE];
     let n = cobs::decode(wire, &mut raw).map_err(|_| FrameError::Cobs)?;
