@@ -18,5 +18,7 @@ pub mod data {
 }
 
 pub mod console;
+pub mod pilstack;
 pub mod probe;
 pub mod stack;
+pub mod uart;

@@ -706,6 +706,8 @@ pub enum ControllerKind {
     /// rt-loop on the host, f64.
     #[default]
     Host,
+    /// The PIL firmware (f32) on QEMU's mps2-an386 through grasp-bridge.
+    McuQemu,
 }
 
 /// Which plant closed the loop.
