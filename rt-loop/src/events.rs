@@ -1,5 +1,6 @@
-//! A fixed-size record of the loop's transitions (stale, recovered, plant lost, ...): written
-//! from inside the loop without allocating or logging, printed after it.
+//! What the loop records of its transitions (stale, recovered, plant lost, ...): the kinds of
+//! [`grasp_rt::event_log::Event`], and the fixed-size log they go into, written from inside the
+//! loop without allocating or logging, printed after it.
 
 /// How many events the log keeps: the first [`EVENT_CAPACITY`]` / 2` and the last
 /// [`EVENT_CAPACITY`]` / 2`; the events in between are counted, not kept.
@@ -10,7 +11,8 @@ const HALF: usize = EVENT_CAPACITY / 2;
 /// Why the sensor was declared stale.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StaleCause {
-    /// No fresh, valid sample for `stale_after_periods` periods of the controller's clock.
+    /// No fresh, valid sample for `stale_after_periods` periods of the watchdog's clock (the
+    /// controller's in real time, the plant's in lock-step).
     Timeout,
     /// `stale_after_periods` samples in a row were refused (non-finite, out of range, frozen).
     Refused,
@@ -54,22 +56,14 @@ impl EventKind {
     }
 }
 
-/// One event: what, when (CLOCK_MONOTONIC, ns, comparable across processes of the machine),
-/// and the last sequence number seen.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Event {
-    /// What happened.
-    pub kind: EventKind,
-    /// When, CLOCK_MONOTONIC ns.
-    pub t_ns: u64,
-    /// The last sensor sequence number seen at that time.
-    pub seq: u64,
-    /// For `Stale(Timeout)`: ns since the last fresh sample; for `Recovered`: ns the sensor was
-    /// stale; 0 otherwise.
-    pub span_ns: u64,
-}
+/// One event: what, when (on the watchdog's clock: CLOCK_MONOTONIC ns in real time, comparable
+/// across the processes of the machine; the plant's clock in lock-step, see
+/// [`crate::supervisor`]), the last sequence number seen, and for `Stale(Timeout)` the ns since
+/// the last fresh sample, for `Recovered` the ns the sensor was stale (0 otherwise).
+pub type Event = grasp_rt::event_log::Event<EventKind>;
 
-/// The fixed-size event log: the first and last `EVENT_CAPACITY / 2` events.
+/// The fixed-size event log: the first and last `EVENT_CAPACITY / 2` events, preallocated with
+/// the supervisor (64 KiB).
 pub type EventLog = grasp_rt::event_log::EventLog<Event, HALF>;
 
 #[cfg(test)]
@@ -88,22 +82,28 @@ mod tests {
 
     #[test]
     fn keeps_first_and_last_halves_in_order() {
-        let mut log = EventLog::default();
+        let mut sut = EventLog::default();
         for i in 0..10 {
-            log.push(ev(i));
+            sut.push(ev(i));
         }
-        let v: Vec<u64> = log.to_vec().iter().map(|e| e.t_ns).collect();
+        let v: Vec<u64> = sut.iter().map(|e| e.t_ns).collect();
         assert_eq!(v, (0..10).collect::<Vec<_>>());
-        let mut log = EventLog::default();
+        let mut sut = EventLog::default();
         let n = 3 * EVENT_CAPACITY as u64 + 17;
         for i in 0..n {
-            log.push(ev(i));
+            sut.push(ev(i));
         }
-        let v: Vec<u64> = log.to_vec().iter().map(|e| e.t_ns).collect();
+        let v: Vec<u64> = sut.to_vec().iter().map(|e| e.t_ns).collect();
         assert_eq!(v.len(), EVENT_CAPACITY);
         assert_eq!(&v[..HALF], &(0..HALF as u64).collect::<Vec<_>>()[..]);
         assert_eq!(&v[HALF..], &((n - HALF as u64)..n).collect::<Vec<_>>()[..]);
-        assert_eq!(log.dropped(), n - EVENT_CAPACITY as u64);
-        assert_eq!(log.total(), n);
+        assert_eq!(sut.dropped(), n - EVENT_CAPACITY as u64);
+        assert_eq!(sut.total(), n);
+    }
+
+    #[test]
+    fn the_log_is_64_kib_held_inline() {
+        assert_eq!(core::mem::size_of::<Event>(), 32);
+        assert!(core::mem::size_of::<EventLog>() < 65_536 + 64);
     }
 }

@@ -2,8 +2,8 @@
 //!
 //! * [`setup`]: memory locking, CPU pinning, SCHED_FIFO, the monotonic clock, absolute-deadline
 //!   sleeps and the termination flag for SIGINT, SIGTERM and SIGHUP.
-//! * [`event_log`]: a bounded record of a loop's events, written from inside the loop without
-//!   allocating and read after it.
+//! * [`event_log`]: one event type ([`event_log::Event`]) and a bounded, preallocated record
+//!   of a loop's events, written from inside the loop without allocating and read after it.
 
 pub mod event_log;
 pub mod setup;

@@ -1,5 +1,6 @@
 //! Real-time process set-up on Linux: memory locking, CPU pinning, SCHED_FIFO, the monotonic
-//! clock, and a termination flag for SIGINT and SIGTERM.
+//! clock with absolute-deadline sleeps on it, and a termination flag for SIGINT, SIGTERM and
+//! SIGHUP.
 //!
 //! Each request is tried once at start-up; a refusal (no CAP_SYS_NICE or CAP_IPC_LOCK, a
 //! container without RT budget) is reported in an [`RtGrant`] so the caller can say so once,
@@ -78,6 +79,21 @@ pub fn set_fifo(priority: i32) -> io::Result<()> {
     }
 }
 
+/// The CPUs this thread may run on (its affinity mask), in increasing order.
+pub fn allowed_cpus() -> io::Result<Vec<usize>> {
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes at most
+    // size_of::<cpu_set_t>() bytes into it; CPU_ISSET reads inside it (cpu < CPU_SETSIZE).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Err(io::Error::last_os_error());
+        }
+        Ok((0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect())
+    }
+}
+
 /// Tries memory locking, pinning (when `cpu` is given) and SCHED_FIFO (when `fifo` is given).
 pub fn setup(cpu: Option<usize>, fifo: Option<i32>) -> RtGrant {
     let mut g = RtGrant::default();
@@ -104,7 +120,9 @@ pub fn setup(cpu: Option<usize>, fifo: Option<i32>) -> RtGrant {
     g
 }
 
-/// The monotonic clock (CLOCK_MONOTONIC), ns.
+/// The monotonic clock (CLOCK_MONOTONIC), ns. A vDSO call, no system call (about 20 to 50 ns
+/// on a VM with a TSC clock source).
+#[inline]
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
@@ -115,6 +133,28 @@ pub fn monotonic_ns() -> u64 {
     (ts.tv_sec as u64)
         .wrapping_mul(1_000_000_000)
         .wrapping_add(ts.tv_nsec as u64)
+}
+
+/// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (`clock_nanosleep` with `TIMER_ABSTIME`:
+/// an absolute deadline, so a late wake-up or a preemption never shifts the next one). Returns
+/// at once when the deadline has passed, and early when a signal handler ran (EINTR), so that
+/// the caller can look at its termination flag; callers re-read the clock and sleep again.
+pub fn sleep_until_ns(deadline_ns: u64) {
+    const NS: u64 = 1_000_000_000;
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / NS) as libc::time_t,
+        tv_nsec: (deadline_ns % NS) as libc::c_long,
+    };
+    // SAFETY: ts is a valid timespec living across the call; the remainder pointer may be null
+    // (it is not written with TIMER_ABSTIME).
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        );
+    }
 }
 
 /// A flag raised by SIGINT or SIGTERM (and SIGHUP); checking it is one atomic load.
@@ -134,4 +174,29 @@ pub fn termination_flag() -> io::Result<Arc<AtomicBool>> {
 #[inline]
 pub fn terminated(flag: &AtomicBool) -> bool {
     flag.load(Ordering::Relaxed)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::expect_used)]
+    use super::*;
+
+    #[test]
+    fn sleep_until_ns_wakes_at_its_deadline_not_before() {
+        let start = monotonic_ns();
+        let deadline = start + 2_000_000;
+        sleep_until_ns(deadline);
+        let woke = monotonic_ns();
+        assert!(woke >= deadline, "woke {} ns early", deadline - woke);
+        // A deadline in the past returns at once.
+        sleep_until_ns(start);
+        assert!(monotonic_ns() - woke < 1_000_000_000);
+    }
+
+    #[test]
+    fn this_thread_may_run_on_at_least_one_cpu() {
+        let cpus = allowed_cpus().expect("affinity mask");
+        assert!(!cpus.is_empty());
+        assert!(cpus.windows(2).all(|w| w[0] < w[1]));
+    }
 }
