@@ -8,8 +8,9 @@ pub mod link;
 pub mod messages;
 
 pub use link::{
-    cleanup_dead_nodes, quiet_transport_logs, unique_run_id, ControllerLink, LinkError,
-    PlantLink, TransportError, WaitMode, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
+    cleanup_dead_nodes, quiet_transport_logs, unique_run_id, ControllerLink, LinkError, PlantLink,
+    TransportError, WaitMode, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
+    SPIN_CHECK_EVERY,
 };
 pub use messages::{
     CommandSample, DecodeError, Header, SensorSample, CONTACT1_SLIPPING, CONTACT1_TOUCHING,

@@ -31,15 +31,29 @@
 //!
 //! # Waiting
 //!
-//! * [`WaitMode::BusyPoll`]: `recv_timeout` spins on the subscriber with
-//!   `core::hint::spin_loop()` and checks the monotonic clock.
-//! * [`WaitMode::Event`]: the writer notifies an iceoryx2 event after every send; the reader
-//!   blocks in `Listener::timed_wait` with the remaining timeout. The event services also emit
-//!   an event when the peer's notifier is dropped or found dead, so a reader blocked in
-//!   `recv_timeout` wakes up when the peer exits.
+//! Waits end at an absolute deadline on CLOCK_MONOTONIC, in integer nanoseconds
+//! (`recv_until_ns`, the clock of `grasp_rt::monotonic_ns`); `recv_timeout` is the same with a
+//! deadline `timeout` from now.
 //!
-//! Every link always creates its notifier, so a `BusyPoll` writer still wakes an `Event`
-//! reader: the two sides may use different wait modes.
+//! * [`WaitMode::BusyPoll`]: spins on the subscriber with `core::hint::spin_loop()`; the clock
+//!   (the deadline) and the peer's port count are looked at every [`SPIN_CHECK_EVERY`] spins,
+//!   not every spin, so that a spin is one look at the subscriber and a sample is seen sooner.
+//! * [`WaitMode::Event`]: the reader blocks in `Listener::timed_wait` with the time left. The
+//!   event services also emit an event when the peer's notifier is dropped or found dead, so a
+//!   reader blocked in `recv_timeout` wakes up when the peer exits.
+//!
+//! The writer notifies the event after every send, and every link always creates its
+//! notifier, so a `BusyPoll` writer still wakes an `Event` reader: the two sides may use
+//! different wait modes. Without a listener on the other side a notification costs about 15 ns,
+//! after the sample is already visible to the peer.
+//!
+//! # Sending
+//!
+//! A send writes into a chunk loaned while the link waited for a sample (or when the link was
+//! opened; it loans on the spot if there was no wait), and a received sample is copied out and
+//! released at the next receive: the loan (`Publisher::loan_uninit`) and the release are not on
+//! the path from a sample's arrival to its answer; the copies, the validation and the delivery
+//! are.
 //!
 //! # Allocation
 //!
@@ -47,8 +61,8 @@
 //! per sample, and receiving and waiting (`try_recv`, `recv_timeout` in both modes,
 //! [`PlantLink::peer_connected`]) are allocation-free. iceoryx2 0.10 itself allocates one
 //! small object (48 bytes, the reference-counted state of the loaned chunk) inside every
-//! `Publisher::loan_uninit`, so each `send` costs exactly one heap allocation and free; 0.10 has
-//! no loan-free send. `tests/no_alloc.rs` pins this down. iceoryx2 also allocates once when a
+//! `Publisher::loan_uninit`, so each `send` costs exactly one heap allocation and free (made
+//! ahead, while waiting, see Sending); 0.10 has no loan-free send. `tests/no_alloc.rs` pins this down. iceoryx2 also allocates once when a
 //! connection to a new peer port is established, and its logger formats messages on error
 //! paths. [`PlantLink::peer_alive`] reads node state files and allocates: call it after a
 //! timeout, not every period.
@@ -66,6 +80,7 @@
 //! such stale resources through iceoryx2's dead-node cleanup.
 
 use core::fmt;
+use core::mem::MaybeUninit;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -82,6 +97,8 @@ use iceoryx2::prelude::{
     ipc, CallbackProgression, EventId, Node, NodeBuilder, NodeName, PortFactory, ServiceName,
     SignalHandlingMode,
 };
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::messages::{
@@ -99,11 +116,12 @@ pub const HISTORY_SIZE: usize = 4;
 pub const SENSOR_BUFFER_SIZE: usize = 4;
 
 /// Receive buffer of the plant's command subscriber (samples), with safe overflow. Larger than
-/// the sensor's: while its sensor is stale the controller sends a safe-hold heartbeat every
-/// period, so a plant that stalls for a few periods right after a sample finds the answer
-/// followed by several heartbeats. With a buffer of 4, a stall of 5 periods overwrote the answer
-/// itself (seen under load in lock-step, where the plant then took the heartbeat for it). 64
-/// covers stalls up to 64 periods (64 ms at 1 kHz) for 8 KiB of shared memory.
+/// the sensor's for real time: while its sensor is stale the controller sends a safe-hold
+/// heartbeat every period, so a plant that stalls for a few periods right after a sample finds
+/// the answer followed by several heartbeats; 64 keeps the answer under up to 63 of them (63 ms
+/// at 1 kHz) for 8 KiB of shared memory. In lock-step the controller sends one command per
+/// sample it answers and no heartbeat (its watchdog runs on the plant's clock), so a lock-step
+/// run does not depend on this size.
 pub const COMMAND_BUFFER_SIZE: usize = 64;
 
 /// Longest accepted run id.
@@ -130,11 +148,14 @@ const CLEANUP_WAIT: Duration = Duration::from_millis(500);
 /// history can be pushed to a late subscriber.
 const PEER_POLL_SLICE: Duration = Duration::from_millis(5);
 
-/// Busy-poll iterations between two checks of the peer's port count.
-const PEER_CHECK_SPINS: u32 = 64;
+/// Busy-poll iterations between two looks at the clock and at the peer's port count (both
+/// also on the first iteration). At about 100 ns a spin, the deadline is kept to a few us.
+pub const SPIN_CHECK_EVERY: u32 = 32;
 
 /// Messages that travel over a link (implemented by [`SensorSample`] and [`CommandSample`]).
-pub(crate) trait Message: Copy + fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static {
+pub(crate) trait Message:
+    Copy + fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static
+{
     /// Checks the header and the content.
     fn validate(&self) -> Result<(), DecodeError>;
     /// The header, for stamping the outgoing version.
@@ -411,6 +432,14 @@ fn open_event(
 /// Fields drop in declaration order: ports (writer first, so the peer sees our writer leave
 /// before our "notifier dropped" event wakes it), then services, then the node.
 struct Endpoint<Tx: Message, Rx: Message> {
+    /// The chunk the next `send` writes into, loaned while waiting for a sample (so the loan,
+    /// and the allocation iceoryx2 makes in it, happen while the peer works, not between a
+    /// sample's arrival and its answer). Dropped first: its chunk belongs to the publisher.
+    next_loan: Option<SampleMutUninit<Svc, MaybeUninit<Tx>, ()>>,
+    /// The last sample received, held until the next receive: its release (a write the peer's
+    /// publisher reads back) then happens after our answer, not between the sample's arrival
+    /// and the answer. At most one (the services admit one borrowed sample per subscriber).
+    held: Option<Sample<Svc, Rx, ()>>,
     publisher: Publisher<Svc, Tx, ()>,
     subscriber: Subscriber<Svc, Rx, ()>,
     notifier: Notifier<Svc>,
@@ -483,6 +512,8 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
             .map_err(setup("create publisher"))?;
 
         Ok(Self {
+            next_loan: publisher.loan_uninit().ok(),
+            held: None,
             publisher,
             subscriber,
             notifier,
@@ -503,13 +534,24 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
         if let Some(version) = self.version_override {
             sample.header_mut().version = version;
         }
-        let uninit = self.publisher.loan_uninit().map_err(TransportError::Loan)?;
+        let uninit = match self.next_loan.take() {
+            Some(loan) => loan,
+            None => self.publisher.loan_uninit().map_err(TransportError::Loan)?,
+        };
         uninit
             .write_payload(sample)
             .send()
             .map_err(TransportError::Send)?;
         self.notifier.notify().map_err(TransportError::Notify)?;
         Ok(())
+    }
+
+    /// While waiting (nothing received): loan the chunk of the next send if there is none. A
+    /// loan failure here shows again, and is reported, in that send's own loan.
+    fn prepare_next_send(&mut self) {
+        if self.next_loan.is_none() {
+            self.next_loan = self.publisher.loan_uninit().ok();
+        }
     }
 
     /// Until the peer is seen: push history to a late subscriber and look for the peer.
@@ -547,11 +589,15 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
 
     fn try_recv(&mut self) -> Result<Option<Rx>, LinkError> {
         self.note_peer()?;
-        let value = match self.subscriber.receive().map_err(TransportError::Receive)? {
-            // Copy out of shared memory and release the sample at once.
-            Some(sample) => *sample.payload(),
-            None => return Ok(None),
+        // One borrowed sample at a time: release the previous one first.
+        self.held = None;
+        let Some(sample) = self.subscriber.receive().map_err(TransportError::Receive)? else {
+            self.prepare_next_send();
+            return Ok(None);
         };
+        // Copy out of shared memory; the sample is released later (see `held`).
+        let value = *sample.payload();
+        self.held = Some(sample);
         value.validate()?;
         Ok(Some(value))
     }
@@ -564,21 +610,22 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
         }
     }
 
-    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<Rx>, LinkError> {
-        let start = Instant::now();
+    fn recv_until_ns(&mut self, deadline_ns: u64) -> Result<Option<Rx>, LinkError> {
         if self.listener.is_none() {
             let mut spins: u32 = 0;
             loop {
                 if let Some(v) = self.try_recv()? {
                     return Ok(Some(v));
                 }
+                if spins.is_multiple_of(SPIN_CHECK_EVERY) {
+                    if self.peer_left() {
+                        return self.drain_or_gone();
+                    }
+                    if grasp_rt::monotonic_ns() >= deadline_ns {
+                        return Ok(None);
+                    }
+                }
                 spins = spins.wrapping_add(1);
-                if spins.is_multiple_of(PEER_CHECK_SPINS) && self.peer_left() {
-                    return self.drain_or_gone();
-                }
-                if start.elapsed() >= timeout {
-                    return Ok(None);
-                }
                 core::hint::spin_loop();
             }
         }
@@ -589,11 +636,11 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
             if self.peer_left() {
                 return self.drain_or_gone();
             }
-            let elapsed = start.elapsed();
-            if elapsed >= timeout {
+            let now = grasp_rt::monotonic_ns();
+            if now >= deadline_ns {
                 return Ok(None);
             }
-            let mut slice = timeout - elapsed;
+            let mut slice = Duration::from_nanos(deadline_ns - now);
             if !self.peer_seen {
                 slice = slice.min(PEER_POLL_SLICE);
             }
@@ -694,12 +741,12 @@ macro_rules! link_type {
                 })
             }
 
-            /// Sends one sample (zero-copy: `loan_uninit` + `write_payload` + `send`), then
-            /// notifies the peer's listener. The sample is not validated here (the receiver
-            /// does); its header version is replaced only under the
-            /// `GRASP_PROTOCOL_VERSION_OVERRIDE` test hook. A sample sent while no peer is
-            /// connected is kept in the service history ([`HISTORY_SIZE`]). iceoryx2 0.10
-            /// allocates one 48-byte object inside the loan (see the module documentation).
+            /// Sends one sample (zero-copy: `write_payload` into the chunk loaned ahead, see the
+            /// module documentation, then `send`) and notifies the peer's listener. The sample is not validated here (the receiver does); its header
+            /// version is replaced only under the `GRASP_PROTOCOL_VERSION_OVERRIDE` test hook.
+            /// A sample sent while no peer is connected is kept in the service history
+            /// ([`HISTORY_SIZE`]). iceoryx2 0.10 allocates one 48-byte object inside each loan,
+            /// so each send allocates once (see the module documentation).
             pub fn send(&mut self, sample: $tx) -> Result<(), LinkError> {
                 self.inner.send(sample)
             }
@@ -710,12 +757,21 @@ macro_rules! link_type {
                 self.inner.try_recv()
             }
 
-            /// Waits at most `timeout` for the next sample (busy poll or event, see
-            /// [`WaitMode`]). `Ok(None)` on timeout; [`LinkError::PeerGone`] once the peer's
+            /// Waits at most `timeout` for the next sample: [`Self::recv_until_ns`] with the
+            /// deadline `timeout` from now.
+            pub fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<$rx>, LinkError> {
+                let timeout_ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX);
+                self.inner
+                    .recv_until_ns(grasp_rt::monotonic_ns().saturating_add(timeout_ns))
+            }
+
+            /// Waits until CLOCK_MONOTONIC reads `deadline_ns` at the latest for the next
+            /// sample (busy poll or event, see [`WaitMode`]). `Ok(None)` at the deadline (a
+            /// deadline already past still looks once); [`LinkError::PeerGone`] once the peer's
             /// writer has left and nothing is buffered any more. A peer that crashed keeps its
             /// ports until cleaned up, so after a timeout ask [`Self::peer_alive`].
-            pub fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<$rx>, LinkError> {
-                self.inner.recv_timeout(timeout)
+            pub fn recv_until_ns(&mut self, deadline_ns: u64) -> Result<Option<$rx>, LinkError> {
+                self.inner.recv_until_ns(deadline_ns)
             }
 
             /// Waits (sleeping 1 ms between checks) until the peer's subscriber and publisher

@@ -5,8 +5,11 @@
 //! grasp-ipc itself allocates nothing per sample, and neither does receiving or waiting.
 //! iceoryx2 0.10 however allocates one small object in every `Publisher::loan_uninit` (the
 //! reference-counted state of the loaned chunk, `ChunkMutSharedState`, 48 bytes); there is no
-//! loan-free send in 0.10. The test pins that down: exactly one allocation per sent sample, so
-//! any new allocation on the path fails it.
+//! loan-free send in 0.10. The test pins that down: one allocation per sent sample, so any new
+//! allocation on the path fails it. A link loans the chunk of its next send ahead, while it
+//! waits for a sample (or in the send when it did not wait), so the counting window may hold
+//! one loan more or less per side than it holds sends: 2 at most, against the 2000 a new
+//! per-sample allocation would add.
 
 // A global allocator needs `unsafe impl GlobalAlloc`; it only forwards to `System`.
 #![allow(unsafe_code)]
@@ -119,7 +122,12 @@ fn sample_path_allocates_only_inside_the_iceoryx2_loan() {
     for mode in [WaitMode::BusyPoll, WaitMode::Event] {
         let allocations = run(mode);
         eprintln!("{mode:?}: {allocations} allocations in {COUNTED} round trips");
-        // One per `send` on each side (the iceoryx2 loan), nothing else.
-        assert_eq!(allocations as u64, 2 * COUNTED, "{mode:?}");
+        // One per `send` on each side (the iceoryx2 loan), nothing else; each side's loan for
+        // its first or next send may fall on either side of the window's edges.
+        let sends = 2 * COUNTED;
+        assert!(
+            (sends - 2..=sends + 2).contains(&(allocations as u64)),
+            "{mode:?}: {allocations} allocations for {sends} sends"
+        );
     }
 }
