@@ -57,15 +57,17 @@
 //!
 //! # Allocation
 //!
-//! `open()` allocates (names, node, services, ports). After it, grasp-ipc allocates nothing
-//! per sample, and receiving and waiting (`try_recv`, `recv_timeout` in both modes,
-//! [`PlantLink::peer_connected`]) are allocation-free. iceoryx2 0.10 itself allocates one
-//! small object (48 bytes, the reference-counted state of the loaned chunk) inside every
-//! `Publisher::loan_uninit`, so each `send` costs exactly one heap allocation and free (made
-//! ahead, while waiting, see Sending); 0.10 has no loan-free send. `tests/no_alloc.rs` pins this down. iceoryx2 also allocates once when a
-//! connection to a new peer port is established, and its logger formats messages on error
-//! paths. [`PlantLink::peer_alive`] reads node state files and allocates: call it after a
-//! timeout, not every period.
+//! `open()` allocates (names, node, services, ports). After it, grasp-ipc allocates nothing of
+//! its own per sample. iceoryx2 0.10 allocates one small object (48 bytes, the
+//! reference-counted state of the loaned chunk) inside every `Publisher::loan_uninit`, so each
+//! `send` costs exactly one heap allocation and free; 0.10 has no loan-free send. The loan is
+//! made ahead (see Sending): by the first look of a wait that finds nothing (`try_recv`,
+//! `recv_until_ns`, `recv_timeout`), or by the send itself when it did not wait; apart from it,
+//! receiving and waiting are allocation-free, and so is [`PlantLink::peer_connected`].
+//! `tests/no_alloc.rs` pins this down. iceoryx2 also allocates once when a connection to a new
+//! peer port is established, and its logger formats messages on error paths.
+//! [`PlantLink::peer_alive`] reads node state files and allocates: call it after a timeout, not
+//! every period.
 //!
 //! # Threads
 //!
