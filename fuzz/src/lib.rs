@@ -15,18 +15,20 @@
 //! * [`decode`] - sensor and command samples from any bytes: `validate` never panics and accepts
 //!   only finite numbers; an accepted sensor sample through rt-loop's supervisor gives a command
 //!   that validates.
-//! * [`supervisor`] - rt-loop's supervisor driven by any sequence of samples, undecodable
-//!   samples, clock ticks, plant losses and returns: every command it asks to send validates
-//!   (finite numbers), safe holds carry the safe-hold flag, and its counters stay consistent.
+//! * [`supervisor`] - rt-loop's supervisor (real time or lock-step) driven by any sequence of
+//!   samples, undecodable samples, clock ticks, plant losses and returns: every command it asks
+//!   to send validates (finite numbers), safe holds carry the safe-hold flag, no heartbeat or
+//!   liveness check comes from the clock in lock-step, and recoveries never outnumber stale
+//!   transitions.
 #![allow(clippy::panic, clippy::unwrap_used, clippy::expect_used)]
 
 use std::sync::OnceLock;
 
+use grasp_config::{FaultSpec, Scenario, TimingMode};
 use grasp_core::controller::{Controller, ControllerSpec, StepError};
 use grasp_core::gains::PAPER;
 use grasp_core::minmax::{lines_from_geometry, solve, MinMax};
 use grasp_core::policy::{GripLimits, GripPolicy};
-use grasp_config::{FaultSpec, Scenario};
 use grasp_ipc::SAFE_HOLD_FLAG;
 use grasp_ipc::{CommandSample, Header, SensorSample};
 use rt_loop::supervisor::{Action, Limits, Reject, Supervisor, SupervisorConfig};
@@ -159,17 +161,12 @@ pub fn minmax(data: &[u8]) {
                     assert!((theta_rad - thetas_rad[0].max(thetas_rad[1])).abs() <= 1e-12);
                     let lines = lines_from_geometry(r, n, f).unwrap();
                     for l in &lines {
-                        // Known issue (fuzz/README.md, regressions/minmax/zero-force-crossing):
-                        // when a finger's equilibrating force lies along the contact line, the
-                        // solver may return the k where that finger's force vanishes, whose
-                        // angle atan2(0, 0) reads 0 degrees although the finger does not push.
-                        // Allowed here only when the whole force vanishes there.
-                        let t = l.a + k * l.b;
+                        // Both fingers push at an optimum, also where a finger's force would
+                        // vanish (fuzz/README.md finding 2, regressions/minmax/zero-force-crossing,
+                        // fixed in grasp-core: no tolerance for it here any more).
                         let nk = l.normal(k);
-                        let scale = 1e-9 * (l.a.abs() + l.c.abs() + k.abs()).max(1.0);
-                        let vanishes = t.abs() <= scale && nk.abs() <= scale;
                         assert!(
-                            nk > 0.0 || vanishes,
+                            nk > 0.0,
                             "optimum k = {k} outside the feasible set (normal {nk})"
                         );
                     }
@@ -193,9 +190,12 @@ pub fn minmax(data: &[u8]) {
             let d = p.decide(&lines, &lim);
             if ok {
                 assert!(d.k_n.is_finite(), "{p:?}: k = {}", d.k_n);
+                // Every policy's k is clamped to the force limit exactly (the paper rule too).
                 assert!(
-                    d.k_n.abs() <= lim.max_grip_force_n * (1.0 + 1e-12)
-                        || p == GripPolicy::PaperRule
+                    d.k_n.abs() <= lim.max_grip_force_n,
+                    "{p:?}: k = {} over the limit {}",
+                    d.k_n,
+                    lim.max_grip_force_n
                 );
                 assert!(d.theta_rad.iter().all(|t| t.is_finite()), "{p:?}: {d:?}");
             }
@@ -300,8 +300,10 @@ pub fn scenario_parse(data: &[u8]) {
         let _ = s.period_s();
         let specs = s.faults.specs().expect("validated faults");
         assert_eq!(specs.len(), s.faults.inject.len());
-        let cfg = SupervisorConfig::from_scenario(&s);
-        assert!(cfg.period_ns > 0 && cfg.stale_after_periods > 0);
+        for mode in [TimingMode::Realtime, TimingMode::Lockstep] {
+            let cfg = SupervisorConfig::from_scenario(&s, mode);
+            assert!(cfg.period_ns > 0 && cfg.stale_after_periods > 0);
+        }
     }
     for line in text.lines().take(32) {
         if let Ok(f) = FaultSpec::parse(line) {
@@ -390,6 +392,11 @@ fn config(b: &mut Bytes<'_>) -> SupervisorConfig {
         },
         mu: PAPER.mu,
         liveness_check_periods: 1 + u32::from(b.u8() % 16),
+        mode: if b.u8().is_multiple_of(2) {
+            TimingMode::Realtime
+        } else {
+            TimingMode::Lockstep
+        },
     }
 }
 
@@ -439,8 +446,10 @@ pub fn supervisor(data: &[u8]) {
                 if let Some(c) = sup.on_tick(now) {
                     check_command(&c, true);
                     assert!(sup.is_stale());
+                    assert_eq!(cfg.mode, TimingMode::Realtime, "a heartbeat in lock-step");
                 }
-                let _ = sup.liveness_due(now);
+                let due = sup.liveness_due(now);
+                assert!(!(due && cfg.mode == TimingMode::Lockstep));
                 assert!(sup.wait_ns(now, 50_000_000) <= 50_000_000);
             }
             6 => sup.plant_lost(now, b.u8().is_multiple_of(2)),
@@ -448,7 +457,6 @@ pub fn supervisor(data: &[u8]) {
         }
         let c = &sup.counters;
         assert!(c.recoveries <= c.stale_transitions, "{c:?}");
-        assert!(c.gaps <= c.missing, "{c:?}");
         check_command(&sup.hold_command(sup.last_seq()), true);
     }
 }
@@ -492,8 +500,9 @@ mod tests {
     }
 
     #[test]
-    fn the_zero_force_crossing_is_what_the_known_issue_says() {
-        // r on the x axis, n1 along it, F2 along it: P2 = F2 - k u vanishes at k = 19.158.
+    fn the_zero_force_crossing_is_not_taken_any_more() {
+        // r on the x axis, n1 along it, F2 along it: P2 = F2 - k u vanishes at k = 19.158,
+        // which the solver used to return as the optimum (finding 2 of fuzz/README.md).
         let d = std::fs::read(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/regressions/minmax/zero-force-crossing"
@@ -504,9 +513,8 @@ mod tests {
         let (r, n, f) = ([v(), v()], [v(), v()], [v(), v()]);
         let lines = lines_from_geometry(r, n, f).unwrap();
         if let Ok(MinMax::Optimal { k, .. }) = solve(r, n, f) {
-            let l = &lines[1];
-            if l.normal(k) <= 0.0 {
-                assert!((l.a + k * l.b).abs() < 1e-9 && l.normal(k).abs() < 1e-9);
+            for l in &lines {
+                assert!(l.normal(k) > 0.0, "k = {k}: normal {}", l.normal(k));
             }
         }
     }

@@ -15,8 +15,8 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use grasp_config::{TimeoutAction, TimingMode};
-use grasp_core::policy::GripPolicy;
+use grasp_config::{GainSource, TimeoutAction, TimingMode};
+use grasp_core::policy::{GripPolicy, GripStatus, KSource};
 use grasp_ipc::WaitMode;
 use serde::{Deserialize, Serialize};
 
@@ -32,7 +32,9 @@ mod bit {
         match u8::deserialize(d)? {
             0 => Ok(false),
             1 => Ok(true),
-            n => Err(serde::de::Error::custom(format!("expected 0 or 1, found {n}"))),
+            n => Err(serde::de::Error::custom(format!(
+                "expected 0 or 1, found {n}"
+            ))),
         }
     }
 }
@@ -457,6 +459,20 @@ pub struct StatusCounts {
     pub pulling: u64,
 }
 
+impl StatusCounts {
+    /// Counts one command of status `s` (one counter per variant: a new variant does not
+    /// compile until it has its field).
+    #[inline]
+    pub fn count(&mut self, s: GripStatus) {
+        let c = match s {
+            GripStatus::Held => &mut self.held,
+            GripStatus::SlipRisk => &mut self.slip_risk,
+            GripStatus::Pulling => &mut self.pulling,
+        };
+        *c += 1;
+    }
+}
+
 /// Commands by the source of k.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct KSourceCounts {
@@ -474,6 +490,23 @@ pub struct KSourceCounts {
     pub best_effort: u64,
     /// No k makes both fingers push.
     pub infeasible: u64,
+}
+
+impl KSourceCounts {
+    /// Counts one command whose k came from `s` (one counter per variant).
+    #[inline]
+    pub fn count(&mut self, s: KSource) {
+        let c = match s {
+            KSource::Zero => &mut self.zero,
+            KSource::Crossing => &mut self.crossing,
+            KSource::Limit => &mut self.limit,
+            KSource::NoRoot => &mut self.no_root,
+            KSource::LeastSqueeze => &mut self.least_squeeze,
+            KSource::BestEffort => &mut self.best_effort,
+            KSource::Infeasible => &mut self.infeasible,
+        };
+        *c += 1;
+    }
 }
 
 /// Samples rt-loop refused, by reason.
@@ -523,7 +556,8 @@ pub struct WatchdogRecord {
     pub stale_transitions: u64,
     /// Transitions back to control.
     pub recoveries: u64,
-    /// Time of the first stale transition, CLOCK_MONOTONIC ns (0: none).
+    /// Time of the first stale transition, ns on the watchdog's clock (CLOCK_MONOTONIC in real
+    /// time, the plant's in lock-step; 0: none).
     pub first_stale_ns: u64,
     /// Longest detection time, us.
     pub max_detect_us: f64,
@@ -557,13 +591,45 @@ pub enum EndReason {
     Signal,
 }
 
+/// Where rt-loop's gain came from. In JSON: `{"kind": "file", "path": ...}` or
+/// `{"kind": "compiled", "table": ...}`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum GainSourceRecord {
+    /// A gains file made on the host (`grasp-design gains`).
+    File {
+        /// The gains file, as given on the command line.
+        path: PathBuf,
+    },
+    /// The table of this name compiled into grasp-core.
+    Compiled {
+        /// The table's (scenario's) name.
+        table: String,
+    },
+}
+
+impl From<&GainSource> for GainSourceRecord {
+    fn from(g: &GainSource) -> Self {
+        match g {
+            GainSource::File(path) => Self::File { path: path.clone() },
+            GainSource::Compiled(name) => Self::Compiled {
+                table: (*name).to_string(),
+            },
+        }
+    }
+}
+
 /// `rt-report.json`: rt-loop's account of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RtReport {
     /// The grip policy run.
     pub policy: GripPolicy,
+    /// The plant's timing mode rt-loop was told (`--mode`): which clock its watchdog ran on.
+    pub mode: TimingMode,
+    /// How rt-loop waited for samples.
+    pub wait: WaitMode,
     /// Where the gain came from.
-    pub gain_source: String,
+    pub gain_source: GainSourceRecord,
     /// Samples answered with a control command.
     pub cycles: u64,
     /// Samples refused, all reasons.
@@ -586,7 +652,7 @@ pub struct RtReport {
     pub plant: PlantHealth,
     /// Commands the transport failed to send.
     pub send_errors: u64,
-    /// The event log.
+    /// The event log (first and last events; times on the watchdog's clock).
     pub events: Vec<EventRecord>,
     /// Events recorded in all.
     pub events_total: u64,
@@ -685,4 +751,47 @@ pub struct Summary {
     pub unoptimized: RunFigures,
     /// The figure files written.
     pub figures: Vec<PathBuf>,
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn gain_sources_are_tagged_by_kind() {
+        let f = GainSourceRecord::from(&GainSource::File(PathBuf::from("out/gains.json")));
+        let c = GainSourceRecord::from(&GainSource::Compiled("paper"));
+        assert_eq!(
+            serde_json::to_string(&f).unwrap(),
+            r#"{"kind":"file","path":"out/gains.json"}"#
+        );
+        assert_eq!(
+            serde_json::to_string(&c).unwrap(),
+            r#"{"kind":"compiled","table":"paper"}"#
+        );
+        let back: GainSourceRecord =
+            serde_json::from_str(r#"{"kind":"compiled","table":"paper"}"#).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn each_status_and_source_has_its_own_counter() {
+        let mut st = StatusCounts::default();
+        for s in [GripStatus::Held, GripStatus::Held, GripStatus::Pulling] {
+            st.count(s);
+        }
+        assert_eq!((st.held, st.slip_risk, st.pulling), (2, 0, 1));
+        let mut k = KSourceCounts::default();
+        k.count(KSource::BestEffort);
+        k.count(KSource::Infeasible);
+        assert_eq!(
+            k,
+            KSourceCounts {
+                best_effort: 1,
+                infeasible: 1,
+                ..KSourceCounts::default()
+            }
+        );
+    }
 }

@@ -1,16 +1,21 @@
 //! The control loop and its set-up.
 
-use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
-
 use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
-use grasp_config::{GainSource, GainsError};
+use grasp_config::{GainSource, GainsError, Scenario, TimingMode};
 use grasp_core::controller::{ConfigError, Controller, ControllerSpec};
 use grasp_core::gains;
 use grasp_core::policy::GripPolicy;
-use grasp_config::Scenario;
-use grasp_ipc::{cleanup_dead_nodes, ControllerLink, DecodeError, LinkError, WaitMode};
+use grasp_ipc::{
+    cleanup_dead_nodes, CommandSample, ControllerLink, DecodeError, LinkError, SensorSample,
+    WaitMode,
+};
+use grasp_records::{
+    EndReason, EventRecord, GainSourceRecord, KSourceCounts, PlantHealth, Quantiles, RejectCounts,
+    RtRecord, RtReport, SequenceCounts, StatusCounts, WatchdogRecord,
+};
 use grasp_rt as rt;
 use hdrhistogram::Histogram;
 
@@ -30,7 +35,7 @@ pub struct LoopConfig {
     pub cpu: Option<usize>,
     /// SCHED_FIFO priority to ask for.
     pub fifo: Option<i32>,
-    /// Screening, watchdog and liveness settings.
+    /// Screening, watchdog and liveness settings (and the plant's timing mode).
     pub supervisor: SupervisorConfig,
     /// End the loop when the plant process is lost instead of waiting for a new one.
     pub exit_on_plant_loss: bool,
@@ -65,7 +70,16 @@ impl std::fmt::Display for LoopError {
     }
 }
 
-impl std::error::Error for LoopError {}
+impl std::error::Error for LoopError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Gain(e) => Some(e),
+            Self::Link(e) => Some(e),
+            Self::ProtocolMismatch(e) => Some(e),
+            Self::Config(_) | Self::Histogram(_) => None,
+        }
+    }
+}
 
 impl From<LinkError> for LoopError {
     fn from(e: LinkError) -> Self {
@@ -73,33 +87,19 @@ impl From<LinkError> for LoopError {
     }
 }
 
-/// How the loop ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum EndReason {
-    /// The plant sent its end-of-run sample.
-    EndOfRun,
-    /// The plant left or died (and no new plant came, or `--exit-on-plant-loss`).
-    PlantGone,
-    /// SIGINT or SIGTERM.
-    Signal,
-}
-
-/// Counters and timing of a run.
+/// Counters and timing of a run, as the loop keeps them (plain integers and preallocated
+/// histograms); [`LoopReport::record`] makes the `rt-report.json` record of it.
 #[derive(Debug)]
 pub struct LoopReport {
     /// Samples answered with a control command.
     pub cycles: u64,
-    /// Samples refused, all reasons (see `supervisor.rejected` for each).
-    pub rejected_samples: u64,
-    /// Steps the controller refused (non-finite output).
-    pub step_errors: u64,
-    /// Commands by grip status: held, slip risk, pulling.
-    pub status_counts: [u64; 3],
-    /// Commands by k source (see `grasp_core::policy::KSource`).
-    pub source_counts: [u64; 7],
+    /// Control commands by grip status.
+    pub status: StatusCounts,
+    /// Control commands by the source of k.
+    pub k_source: KSourceCounts,
     /// Commands whose k hit the force limit.
     pub force_limited: u64,
-    /// Controller step compute time, ns.
+    /// Sample received to command ready (screening, controller step, command checks), ns.
     pub compute_ns: Histogram<u64>,
     /// Sample received to command sent, ns.
     pub turnaround_ns: Histogram<u64>,
@@ -119,6 +119,123 @@ pub struct LoopReport {
     pub end: EndReason,
     /// What the OS granted.
     pub grant: rt::RtGrant,
+}
+
+/// What the report says about the run besides the loop's own figures.
+#[derive(Clone, Copy, Debug)]
+pub struct RunInfo<'a> {
+    /// The grip policy run.
+    pub policy: GripPolicy,
+    /// The plant's timing mode (`--mode`).
+    pub mode: TimingMode,
+    /// How the loop waited for samples.
+    pub wait: WaitMode,
+    /// Where the gain came from.
+    pub gain_source: &'a GainSource,
+}
+
+impl LoopReport {
+    /// Samples refused, all reasons.
+    pub fn rejected_samples(&self) -> u64 {
+        self.supervisor.rejected.iter().sum()
+    }
+
+    /// Steps the controller refused (non-finite output) or whose command did not validate.
+    pub fn step_errors(&self) -> u64 {
+        self.supervisor.rejected[Reject::StepRefused as usize]
+    }
+
+    /// The `rt-report.json` record of the run.
+    pub fn record(&self, run: &RunInfo<'_>) -> RtReport {
+        let c = &self.supervisor;
+        RtReport {
+            policy: run.policy,
+            mode: run.mode,
+            wait: run.wait,
+            gain_source: GainSourceRecord::from(run.gain_source),
+            cycles: self.cycles,
+            rejected_samples: self.rejected_samples(),
+            step_errors: self.step_errors(),
+            status: self.status,
+            k_source: self.k_source,
+            force_limited: self.force_limited,
+            rejected: reject_counts(&c.rejected),
+            sequence: SequenceCounts {
+                gaps: c.gaps,
+                missing: c.missing,
+                duplicates: c.duplicates,
+                reordered: c.reordered,
+                restarts: c.seq_restarts,
+            },
+            watchdog: WatchdogRecord {
+                stale_after_periods: self.stale_after_periods,
+                stale_transitions: c.stale_transitions,
+                recoveries: c.recoveries,
+                first_stale_ns: c.first_stale_ns,
+                max_detect_us: c.max_detect_ns as f64 / 1e3,
+                max_stale_ms: c.max_stale_ns as f64 / 1e6,
+                total_stale_ms: c.total_stale_ns as f64 / 1e6,
+                heartbeats: c.heartbeats,
+                hold_answers: c.hold_answers,
+            },
+            plant: PlantHealth {
+                losses: c.plant_losses,
+                returns: c.plant_returns,
+            },
+            send_errors: self.send_errors,
+            events: self
+                .events
+                .iter()
+                .map(|e| EventRecord {
+                    kind: e.kind.name().to_string(),
+                    t_ns: e.t_ns,
+                    seq: e.seq,
+                    span_ns: e.span_ns,
+                })
+                .collect(),
+            events_total: self.events_total,
+            peak_rss_kb: self.peak_rss_kb,
+            compute_ns: quantiles(&self.compute_ns),
+            turnaround_ns: quantiles(&self.turnaround_ns),
+            end: self.end,
+            rt: RtRecord {
+                memory_locked: self.grant.memory_locked,
+                pinned_cpu: self.grant.pinned_cpu,
+                fifo_priority: self.grant.fifo_priority,
+            },
+        }
+    }
+}
+
+/// Refusals by reason, one field per [`Reject`] (a new reason does not compile until it has
+/// its field).
+fn reject_counts(r: &[u64; Reject::COUNT]) -> RejectCounts {
+    let mut out = RejectCounts::default();
+    for reason in Reject::ALL {
+        let field = match reason {
+            Reject::NonFinite => &mut out.non_finite,
+            Reject::BadMagic => &mut out.bad_magic,
+            Reject::WrongKind => &mut out.wrong_kind,
+            Reject::PositionRange => &mut out.position_range,
+            Reject::AngleRange => &mut out.angle_range,
+            Reject::SpeedRange => &mut out.speed_range,
+            Reject::AngularSpeedRange => &mut out.angular_speed_range,
+            Reject::Frozen => &mut out.frozen,
+            Reject::StepRefused => &mut out.step_refused,
+        };
+        *field = r[reason as usize];
+    }
+    out
+}
+
+fn quantiles(h: &Histogram<u64>) -> Quantiles {
+    Quantiles {
+        p50: h.value_at_quantile(0.5) as f64,
+        p99: h.value_at_quantile(0.99) as f64,
+        p999: h.value_at_quantile(0.999) as f64,
+        max: h.max() as f64,
+        samples: h.len(),
+    }
 }
 
 /// Peak resident set size of this process (`VmHWM` in /proc/self/status), kB.
@@ -149,17 +266,15 @@ pub fn build_controller(
     Controller::with_policy(spec, policy).map_err(LoopError::Config)
 }
 
-fn histogram(max: u64) -> Result<Histogram<u64>, LoopError> {
-    Histogram::new_with_bounds(1, max, 3).map_err(LoopError::Histogram)
+/// Histograms of the loop: 1 ns to 1 s, 3 significant digits (preallocated: recording never
+/// allocates; a value over 1 s is recorded as 1 s).
+fn histogram() -> Result<Histogram<u64>, LoopError> {
+    Histogram::new_with_bounds(1, 1_000_000_000, 3).map_err(LoopError::Histogram)
 }
 
 /// Sends a command. A transport failure (the plant is going away) is counted, not fatal: the
 /// next receive or liveness check tells what happened to the plant.
-fn send(
-    link: &mut ControllerLink,
-    cmd: grasp_ipc::CommandSample,
-    errors: &mut u64,
-) -> Result<(), LoopError> {
+fn send(link: &mut ControllerLink, cmd: CommandSample, errors: &mut u64) -> Result<(), LoopError> {
     match link.send(cmd) {
         Ok(()) => Ok(()),
         Err(LinkError::Transport(_)) => {
@@ -171,31 +286,38 @@ fn send(
 }
 
 /// How long a poll sleeps between two looks at the link while the loop needs precise timing.
-const POLL_SLEEP: Duration = Duration::from_micros(100);
+const POLL_SLEEP_NS: u64 = 100_000;
 
-/// Waits at most `wait` for a sample. With `precise` and the event wait mode, polls
-/// (`try_recv`, then a 100 us sleep) instead of blocking on the event: iceoryx2's event wait
-/// times out through the socket receive timeout, which the kernel rounds up to its tick (4 ms
-/// at HZ=250: a 1 ms timeout takes about 8 ms), too coarse for the stale-mode heartbeat.
+/// The longest wait for a sample before the loop looks at its termination flag (and, when the
+/// supervisor asks for it, at the plant's liveness) again.
+const WAIT_CAP_NS: u64 = 50_000_000;
+
+/// How often the wait for a new plant looks for one.
+const PLANT_POLL_NS: u64 = 1_000_000;
+
+/// Waits for a sample until CLOCK_MONOTONIC reads `deadline_ns`. With `precise` and the event
+/// wait mode, polls (`try_recv`, then a sleep to an absolute deadline at most 100 us ahead)
+/// instead of blocking on the event: iceoryx2's event wait times out through the socket receive
+/// timeout, which the kernel rounds up to its tick (4 ms at HZ=250: a 1 ms timeout takes about
+/// 8 ms), too coarse for the stale-mode heartbeat.
 fn recv(
     link: &mut ControllerLink,
-    wait: Duration,
+    deadline_ns: u64,
     precise: bool,
-) -> Result<Option<grasp_ipc::SensorSample>, LinkError> {
+) -> Result<Option<SensorSample>, LinkError> {
     if !(precise && link.wait_mode() == WaitMode::Event) {
-        return link.recv_timeout(wait);
+        return link.recv_until_ns(deadline_ns);
     }
-    let until = Instant::now() + wait;
     loop {
         if let Some(s) = link.try_recv()? {
             return Ok(Some(s));
         }
-        let now = Instant::now();
-        if now >= until {
-            // A peer that left shows up here as in `recv_timeout`.
-            return link.recv_timeout(Duration::ZERO);
+        let now = rt::monotonic_ns();
+        if now >= deadline_ns {
+            // A peer that left shows up here as in `recv_until_ns`.
+            return link.recv_until_ns(now);
         }
-        std::thread::sleep((until - now).min(POLL_SLEEP));
+        rt::sleep_until_ns(deadline_ns.min(now.saturating_add(POLL_SLEEP_NS)));
     }
 }
 
@@ -215,11 +337,15 @@ fn lose_plant(
     if cfg.exit_on_plant_loss {
         return Some(EndReason::PlantGone);
     }
-    let since = Instant::now();
+    let since = rt::monotonic_ns();
+    let give_up = cfg
+        .plant_loss_timeout
+        .map(|t| since.saturating_add(u64::try_from(t.as_nanos()).unwrap_or(u64::MAX)));
     loop {
         if rt::terminated(stop) {
             return Some(EndReason::Signal);
         }
+        let mut pause = PLANT_POLL_NS;
         if link.peer_connected() {
             // A crashed plant's ports stay on the services until cleaned up: make sure this
             // is a live one.
@@ -228,26 +354,37 @@ fn lose_plant(
                 return None;
             }
             cleanup_dead_nodes();
-            std::thread::sleep(Duration::from_millis(10));
+            pause = 10 * PLANT_POLL_NS;
         }
-        if cfg.plant_loss_timeout.is_some_and(|t| since.elapsed() >= t) {
+        let now = rt::monotonic_ns();
+        if give_up.is_some_and(|t| now >= t) {
             return Some(EndReason::PlantGone);
         }
-        std::thread::sleep(Duration::from_millis(1));
+        rt::sleep_until_ns(now.saturating_add(pause));
     }
 }
 
 /// Runs the loop until the plant ends the run, a signal arrives, or the plant is lost and no
 /// new one comes (see [`LoopConfig::plant_loss_timeout`]).
 ///
-/// Each time round: the watchdog may declare the sensor stale and ask for a heartbeat hold;
-/// while stale, the plant's liveness is checked every `liveness_check_periods` periods; then
-/// the loop waits for a sample at most until the next watchdog deadline, so it never blocks past
-/// a period while stale (in the event wait mode it polls while stale: see `recv`; outside the
-/// stale state an event wait may overrun its timeout by up to two kernel ticks, which delays the
-/// stale detection, not the answers). Nothing here allocates, locks or logs except on the
-/// fault path: the liveness check (iceoryx2 reads node files), the dead-node clean-up, and the
-/// wait for a new plant.
+/// Each time round: the watchdog may declare the sensor stale and ask for a heartbeat hold
+/// (real time); while stale, the plant's liveness is checked every `liveness_check_periods`
+/// periods; then the loop waits for a sample at most until the next watchdog deadline (an
+/// absolute deadline on CLOCK_MONOTONIC), so it never blocks past a period while stale (in
+/// the event wait mode it polls while stale: see `recv`; outside the stale state an event
+/// wait may overrun its deadline by up to two kernel ticks, which delays the stale detection,
+/// not the answers). In lock-step the watchdog runs on the plant's clock (see
+/// [`crate::supervisor`]); a wait of 50 ms without a sample asks whether the plant is alive.
+///
+/// The clock is read three times per answered sample: when it arrives, when its command is
+/// ready (`compute_ns`, sent in the command) and after the send (the turnaround, and the
+/// watchdog's "now" for the next time round).
+///
+/// Nothing here locks or logs, and the loop's own state (counters, histograms, the event log)
+/// is allocated before it starts. Two things allocate in the loop: iceoryx2 0.10 allocates one
+/// small object inside every send (`Publisher::loan_uninit`, see grasp-ipc), and the fault
+/// path (the liveness check reads node files, the dead-node clean-up, the wait for a new
+/// plant).
 pub fn serve(
     ctrl: &Controller<f64>,
     cfg: &LoopConfig,
@@ -261,13 +398,11 @@ pub fn serve(
     link.wait_for_peer(cfg.peer_timeout)?;
     let mut rep = LoopReport {
         cycles: 0,
-        rejected_samples: 0,
-        step_errors: 0,
-        status_counts: [0; 3],
-        source_counts: [0; 7],
+        status: StatusCounts::default(),
+        k_source: KSourceCounts::default(),
         force_limited: 0,
-        compute_ns: histogram(1_000_000_000)?,
-        turnaround_ns: histogram(1_000_000_000)?,
+        compute_ns: histogram()?,
+        turnaround_ns: histogram()?,
         supervisor: Counters::default(),
         send_errors: 0,
         stale_after_periods: cfg.supervisor.stale_after_periods,
@@ -278,14 +413,13 @@ pub fn serve(
         grant,
     };
     let mut sup = Supervisor::new(ctrl, cfg.supervisor);
-    let cap_ns: u64 = 50_000_000;
-    // ---- the loop: no allocation, no lock, no log from here to its end (but see above) ----
+    let mut now = rt::monotonic_ns();
+    // ---- the loop: no lock, no log from here to its end (but see above) ----
     loop {
         if rt::terminated(stop) {
             rep.end = EndReason::Signal;
             break;
         }
-        let now = rt::monotonic_ns();
         if let Some(hold) = sup.on_tick(now) {
             send(&mut link, hold, &mut rep.send_errors)?;
         }
@@ -297,22 +431,26 @@ pub fn serve(
                     rep.end = end;
                     break;
                 }
-                None => continue,
+                None => {
+                    now = rt::monotonic_ns();
+                    continue;
+                }
             }
         }
-        let wait = Duration::from_nanos(sup.wait_ns(now, cap_ns));
-        let sample = match recv(&mut link, wait, sup.is_stale()) {
+        let deadline = now.saturating_add(sup.wait_ns(now, WAIT_CAP_NS));
+        let sample = match recv(&mut link, deadline, sup.is_stale()) {
             Ok(Some(s)) => s,
             Ok(None) => {
-                // Not yet armed (no sample since the plant connected): ask now and then
-                // whether the plant is still there.
-                if !sup.is_armed() && !link.peer_alive() {
+                // Not armed yet (no sample since the plant connected), or lock-step: ask now
+                // and then whether the plant is still there.
+                if sup.ask_after_silence() && !link.peer_alive() {
                     let dead = link.peer_connected();
                     if let Some(end) = lose_plant(&link, &mut sup, cfg, stop, dead) {
                         rep.end = end;
                         break;
                     }
                 }
+                now = rt::monotonic_ns();
                 continue;
             }
             Err(LinkError::PeerGone) => match lose_plant(&link, &mut sup, cfg, stop, false) {
@@ -320,116 +458,52 @@ pub fn serve(
                     rep.end = end;
                     break;
                 }
-                None => continue,
+                None => {
+                    now = rt::monotonic_ns();
+                    continue;
+                }
             },
             Err(LinkError::Decode(e)) => match Reject::from_decode(&e) {
                 Some(reason) => {
-                    sup.on_undecodable(reason, rt::monotonic_ns());
+                    now = rt::monotonic_ns();
+                    sup.on_undecodable(reason, now);
                     continue;
                 }
                 None => return Err(LoopError::ProtocolMismatch(e)),
             },
             Err(e) => return Err(e.into()),
         };
-        let received = Instant::now();
+        let received = rt::monotonic_ns();
         if sample.is_end_of_run() {
             rep.end = EndReason::EndOfRun;
             break;
         }
-        match sup.on_sample(&sample, rt::monotonic_ns()) {
+        match sup.on_sample(&sample, received) {
             Action::Control(mut cmd, out) => {
-                let compute = received.elapsed().as_nanos() as u64;
-                cmd.compute_ns = compute.min(u64::from(u32::MAX)) as u32;
+                let compute = rt::monotonic_ns().saturating_sub(received);
+                cmd.compute_ns = u32::try_from(compute).unwrap_or(u32::MAX);
                 send(&mut link, cmd, &mut rep.send_errors)?;
-                let _ = rep.compute_ns.record(compute.max(1));
-                let _ = rep
-                    .turnaround_ns
-                    .record((received.elapsed().as_nanos() as u64).max(1));
+                now = rt::monotonic_ns();
+                // After the send: the plant is already on its way with the answer.
+                rep.compute_ns.saturating_record(compute);
+                rep.turnaround_ns
+                    .saturating_record(now.saturating_sub(received));
                 rep.cycles += 1;
-                if let Some(c) = rep.status_counts.get_mut(out.status as usize) {
-                    *c += 1;
-                }
-                if let Some(c) = rep.source_counts.get_mut(out.source as usize) {
-                    *c += 1;
-                }
+                rep.status.count(out.status);
+                rep.k_source.count(out.source);
                 rep.force_limited += u64::from(out.force_limited);
             }
-            Action::Hold(cmd) => send(&mut link, cmd, &mut rep.send_errors)?,
-            Action::Ignore => {}
+            Action::Hold(cmd) => {
+                send(&mut link, cmd, &mut rep.send_errors)?;
+                now = rt::monotonic_ns();
+            }
+            Action::Ignore => now = received,
         }
     }
     // ---- end of the loop ----
     rep.supervisor = sup.counters;
-    rep.rejected_samples = sup.counters.rejected.iter().sum();
-    rep.step_errors = sup.counters.rejected[Reject::StepRefused as usize];
     rep.events = sup.events.to_vec();
     rep.events_total = sup.events.total();
     rep.peak_rss_kb = peak_rss_kb();
     Ok(rep)
-}
-
-/// The report as JSON.
-pub fn report_json(rep: &LoopReport, policy: GripPolicy) -> serde_json::Value {
-    let q = |h: &Histogram<u64>| {
-        serde_json::json!({
-            "p50": h.value_at_quantile(0.5), "p99": h.value_at_quantile(0.99),
-            "p999": h.value_at_quantile(0.999), "max": h.max(), "samples": h.len(),
-        })
-    };
-    let c = &rep.supervisor;
-    let mut rejected = serde_json::Map::new();
-    for r in Reject::ALL {
-        rejected.insert(r.name().into(), c.rejected[r as usize].into());
-    }
-    let events: Vec<serde_json::Value> = rep
-        .events
-        .iter()
-        .map(|e| {
-            serde_json::json!({
-                "kind": e.kind.name(), "t_ns": e.t_ns, "seq": e.seq, "span_ns": e.span_ns,
-            })
-        })
-        .collect();
-    serde_json::json!({
-        "policy": format!("{policy:?}"),
-        "cycles": rep.cycles,
-        "rejected_samples": rep.rejected_samples,
-        "step_errors": rep.step_errors,
-        "status": {"held": rep.status_counts[0], "slip_risk": rep.status_counts[1], "pulling": rep.status_counts[2]},
-        "k_source": {
-            "zero": rep.source_counts[0], "crossing": rep.source_counts[1], "limit": rep.source_counts[2],
-            "no_root": rep.source_counts[3], "least_squeeze": rep.source_counts[4],
-            "best_effort": rep.source_counts[5], "infeasible": rep.source_counts[6],
-        },
-        "force_limited": rep.force_limited,
-        "rejected": rejected,
-        "sequence": {
-            "gaps": c.gaps, "missing": c.missing, "duplicates": c.duplicates,
-            "reordered": c.reordered, "restarts": c.seq_restarts,
-        },
-        "watchdog": {
-            "stale_after_periods": rep.stale_after_periods,
-            "stale_transitions": c.stale_transitions,
-            "recoveries": c.recoveries,
-            "first_stale_ns": c.first_stale_ns,
-            "max_detect_us": c.max_detect_ns as f64 / 1e3,
-            "max_stale_ms": c.max_stale_ns as f64 / 1e6,
-            "total_stale_ms": c.total_stale_ns as f64 / 1e6,
-            "heartbeats": c.heartbeats,
-            "hold_answers": c.hold_answers,
-        },
-        "plant": {"losses": c.plant_losses, "returns": c.plant_returns},
-        "send_errors": rep.send_errors,
-        "events": events,
-        "events_total": rep.events_total,
-        "peak_rss_kb": rep.peak_rss_kb,
-        "compute_ns": q(&rep.compute_ns),
-        "turnaround_ns": q(&rep.turnaround_ns),
-        "end": format!("{:?}", rep.end),
-        "rt": {
-            "memory_locked": rep.grant.memory_locked,
-            "pinned_cpu": rep.grant.pinned_cpu,
-            "fifo_priority": rep.grant.fifo_priority,
-        },
-    })
 }

@@ -2,36 +2,47 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use clap::Parser;
+use grasp_config::{Scenario, ScenarioError, TimingMode};
 use grasp_core::policy::GripPolicy;
-use grasp_config::Scenario;
 use grasp_ipc::WaitMode;
+use grasp_records::{EndReason, RecordError};
 use grasp_rt as rt;
-use rt_loop::control::{self, LoopConfig, LoopError};
+use rt_loop::cli::{self, ArgError, MAX_SECONDS};
+use rt_loop::control::{self, LoopConfig, LoopError, RunInfo};
 use rt_loop::supervisor::SupervisorConfig;
 
 /// The real-time grasp controller. Loads and validates the scenario and its gain, precomputed
 /// on the host (--gains FILE, or the table compiled in for the scenario; nothing here solves a
-/// Riccati equation), locks memory, pins to a CPU and
-/// asks for SCHED_FIFO when permitted (saying once when not), then answers each sensor sample
-/// from plant-sim with a fingertip command: U = U_ff - K (X - X_target), its equilibrating
-/// part, and the internal force of the grip policy. Ends when the plant ends the run, or on
-/// SIGINT/SIGTERM, and prints a report.
+/// Riccati equation), locks memory, pins to a CPU and asks for SCHED_FIFO when permitted
+/// (saying once when not), then answers each sensor sample from plant-sim with a fingertip
+/// command: U = U_ff - K (X - X_target), its equilibrating part, and the internal force of the
+/// grip policy. Ends when the plant ends the run, or on SIGINT/SIGTERM, and writes a report.
 ///
 /// Bad input: samples that are non-finite, out of the scenario's [watchdog] ranges or frozen are
 /// refused (counted by reason) and answered with the safe hold; duplicates and reordered samples
 /// are not answered; gaps are counted. The sensor watchdog declares the sensor stale after
-/// --stale-after-periods periods without a fresh sample and publishes the safe hold each period
-/// (the last equilibrating force frozen, plus the last feasible squeeze) until fresh samples
-/// return. When the plant process dies (kill -9) or leaves, rt-loop removes its stale iceoryx2
+/// --stale-after-periods periods without a fresh sample. In real time (--mode realtime) it runs
+/// on this process's clock and publishes the safe hold each period (the last equilibrating
+/// force frozen, plus the last feasible squeeze) until fresh samples return. In lock-step
+/// (--mode lockstep, give it with plant-sim --mode lockstep) it runs on the plant's clock, read
+/// from the samples: a plant that is slow to send is never a stale sensor, and no heartbeat is
+/// sent. When the plant process dies (kill -9) or leaves, rt-loop removes its stale iceoryx2
 /// resources, keeps the safe state and waits for a new plant for --plant-loss-timeout-s; a
 /// restarted plant-sim with the same --run-id reconnects and control resumes.
 ///
-/// Start the plant with the same --run-id, in any order:
-///   rt-loop scenarios/paper.toml --run-id demo1
-///   plant-sim scenarios/paper.toml --run-id demo1 --out out/manual
+/// SCHED_FIFO and busy-poll: a real-time thread that spins never yields its CPU, so
+/// --wait busy-poll asks for SCHED_FIFO only when pinned (--cpu N; pin the plant to another
+/// CPU). Unpinned, it runs at normal priority and says so; --fifo with it is refused.
+///
+/// Allocation: the loop's counters, histograms and event log are allocated before it starts;
+/// in the loop, iceoryx2 0.10 allocates one small object inside every send (its loan), and the
+/// fault path (plant lost, liveness checks) allocates.
+///
+/// Start the plant with the same --run-id and --mode, in any order:
+///   rt-loop scenarios/paper.toml --run-id demo1 --mode lockstep
+///   plant-sim scenarios/paper.toml --run-id demo1 --mode lockstep --out out/manual
 #[derive(Parser, Debug)]
 #[command(version, verbatim_doc_comment)]
 struct Args {
@@ -45,21 +56,27 @@ struct Args {
     /// Run id shared with plant-sim; separates the iceoryx2 services of concurrent runs.
     #[arg(long)]
     run_id: String,
+    /// The plant's timing mode (the same as plant-sim's --mode): realtime, the watchdog runs on
+    /// this process's clock and sends heartbeat holds; lockstep, it runs on the plant's clock
+    /// (sample n at n periods) and sends none.
+    #[arg(long, value_enum, default_value_t = TimingMode::Realtime)]
+    mode: TimingMode,
     /// How to wait for sensor samples: busy-poll (lowest latency, burns a core) or event.
     #[arg(long, value_enum, default_value_t = WaitMode::BusyPoll)]
     wait: WaitMode,
     /// Override the scenario's grip policy (none = LQR alone, for comparison).
     #[arg(long, value_enum)]
     policy: Option<GripPolicy>,
-    /// Seconds to wait for the plant to connect.
+    /// Seconds to wait for the plant to connect (0.001 to 86400).
     #[arg(long, default_value_t = 10.0)]
     peer_timeout_s: f64,
     /// Pin the process to this CPU.
     #[arg(long)]
     cpu: Option<usize>,
-    /// SCHED_FIFO priority to ask for (1-99); 0 for none.
-    #[arg(long, default_value_t = 80)]
-    fifo: i32,
+    /// SCHED_FIFO priority to ask for (1-99); 0 for none. Default 80, but none for a busy-poll
+    /// without --cpu (which refuses --fifo: see above).
+    #[arg(long)]
+    fifo: Option<i32>,
     /// Write the report (JSON) to this file.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -73,96 +90,135 @@ struct Args {
     #[arg(long)]
     exit_on_plant_loss: bool,
     /// Seconds to wait for a new plant after the plant process was lost (killed, crashed or
-    /// gone without ending its run); then end with "PlantGone". 0 waits until a signal.
+    /// gone without ending its run); then end with "PlantGone". 0 waits until a signal
+    /// (0 to 86400).
     #[arg(long, default_value_t = 5.0)]
     plant_loss_timeout_s: f64,
 }
 
-fn fail(code: u8, msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("rt-loop: error: {msg}");
-    ExitCode::from(code)
+/// Why rt-loop stopped with an error; each has its exit code.
+#[derive(Debug)]
+enum Failure {
+    /// The scenario could not be loaded (exit 2).
+    Scenario(ScenarioError),
+    /// The command line was refused (exit 2).
+    Args(ArgError),
+    /// The gain or the controller was refused (exit 2).
+    Setup(LoopError),
+    /// The signal handlers could not be installed (exit 1).
+    Signals(std::io::Error),
+    /// The loop failed (exit 3; 4 for a plant of another protocol version).
+    Loop(LoopError),
+    /// The report could not be written (exit 1).
+    Report(RecordError),
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Scenario(e) => write!(f, "{e}"),
+            Self::Args(e) => write!(f, "{e}"),
+            Self::Setup(e) | Self::Loop(e) => write!(f, "{e}"),
+            Self::Signals(e) => write!(f, "installing signal handlers: {e}"),
+            Self::Report(e) => write!(f, "writing the report: {e}"),
+        }
+    }
+}
+
+impl Failure {
+    fn exit_code(&self) -> u8 {
+        match self {
+            Self::Scenario(_) | Self::Args(_) | Self::Setup(_) => 2,
+            Self::Signals(_) | Self::Report(_) => 1,
+            Self::Loop(LoopError::ProtocolMismatch(_)) => 4,
+            Self::Loop(_) => 3,
+        }
+    }
 }
 
 fn main() -> ExitCode {
     let a = Args::parse();
     grasp_ipc::quiet_transport_logs();
-    let scenario = match Scenario::load(&a.scenario) {
-        Ok(s) => s,
-        Err(e) => return fail(2, e),
-    };
-    if !(a.peer_timeout_s.is_finite() && a.peer_timeout_s > 0.0) {
-        return fail(2, "--peer-timeout-s must be a number > 0");
+    match run(a) {
+        Ok(EndReason::Signal) => ExitCode::from(130),
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rt-loop: error: {e}");
+            ExitCode::from(e.exit_code())
+        }
     }
-    if !(a.plant_loss_timeout_s.is_finite() && a.plant_loss_timeout_s >= 0.0) {
-        return fail(2, "--plant-loss-timeout-s must be a number >= 0");
+}
+
+fn run(a: Args) -> Result<EndReason, Failure> {
+    let scenario = Scenario::load(&a.scenario).map_err(Failure::Scenario)?;
+    let peer_timeout = cli::seconds("--peer-timeout-s", a.peer_timeout_s, 0.001, MAX_SECONDS)
+        .map_err(Failure::Args)?;
+    let plant_loss_timeout = cli::seconds(
+        "--plant-loss-timeout-s",
+        a.plant_loss_timeout_s,
+        0.0,
+        MAX_SECONDS,
+    )
+    .map_err(Failure::Args)?;
+    let (fifo, unpinned_spin) = cli::fifo_priority(a.fifo, a.wait, a.cpu).map_err(Failure::Args)?;
+    if unpinned_spin {
+        eprintln!(
+            "rt-loop: busy-poll without --cpu: running at normal priority, not SCHED_FIFO (a \
+             real-time thread that spins unpinned can take the plant's CPU); --cpu N for SCHED_FIFO"
+        );
     }
-    let mut supervisor = SupervisorConfig::from_scenario(&scenario);
+    let mut supervisor = SupervisorConfig::from_scenario(&scenario, a.mode);
     if let Some(n) = a.stale_after_periods {
         if n == 0 || n > 100_000 {
-            return fail(2, "--stale-after-periods must be 1 to 100000");
+            return Err(Failure::Args(ArgError::StaleAfterPeriods(n)));
         }
         supervisor.stale_after_periods = n;
     }
-    let (spec, gain_source) = match control::build_spec(&scenario, &a.scenario, a.gains.as_deref()) {
-        Ok(s) => s,
-        Err(e) => return fail(2, e),
-    };
+    let (spec, gain_source) =
+        control::build_spec(&scenario, &a.scenario, a.gains.as_deref()).map_err(Failure::Setup)?;
     eprintln!("rt-loop: gain from the {gain_source}");
     let policy = a.policy.unwrap_or(spec.policy);
-    let ctrl = match control::build_controller(&spec, policy) {
-        Ok(c) => c,
-        Err(e) => return fail(2, e),
-    };
-    let stop = match rt::termination_flag() {
-        Ok(f) => f,
-        Err(e) => return fail(1, format!("installing signal handlers: {e}")),
-    };
+    let ctrl = control::build_controller(&spec, policy).map_err(Failure::Setup)?;
+    let stop = rt::termination_flag().map_err(Failure::Signals)?;
     let cfg = LoopConfig {
         run_id: a.run_id,
         wait: a.wait,
-        peer_timeout: Duration::from_secs_f64(a.peer_timeout_s),
+        peer_timeout,
         cpu: a.cpu,
-        fifo: (a.fifo > 0).then_some(a.fifo),
+        fifo,
         supervisor,
         exit_on_plant_loss: a.exit_on_plant_loss,
-        plant_loss_timeout: (a.plant_loss_timeout_s > 0.0)
-            .then(|| Duration::from_secs_f64(a.plant_loss_timeout_s)),
+        plant_loss_timeout: (!plant_loss_timeout.is_zero()).then_some(plant_loss_timeout),
     };
-    match control::serve(&ctrl, &cfg, &stop) {
-        Ok(rep) => {
-            let json = control::report_json(&rep, policy);
-            if let Some(p) = &a.report {
-                if let Err(e) = std::fs::write(p, format!("{json:#}\n")) {
-                    return fail(1, format!("{}: {e}", p.display()));
-                }
-            }
-            let c = &rep.supervisor;
-            eprintln!(
-                "rt-loop: {} refused, {} gaps, {} duplicates, {} reordered, {} stale spells, {} recoveries, {} plant losses",
-                rep.rejected_samples,
-                c.gaps,
-                c.duplicates,
-                c.reordered,
-                c.stale_transitions,
-                c.recoveries,
-                c.plant_losses
-            );
-            eprintln!(
-                "rt-loop: {} cycles ({:?}), compute p50 {} ns, p99 {} ns, max {} ns; {}",
-                rep.cycles,
-                rep.end,
-                rep.compute_ns.value_at_quantile(0.5),
-                rep.compute_ns.value_at_quantile(0.99),
-                rep.compute_ns.max(),
-                rep.grant.summary()
-            );
-            if rep.end == control::EndReason::Signal {
-                ExitCode::from(130)
-            } else {
-                ExitCode::SUCCESS
-            }
-        }
-        Err(e @ LoopError::ProtocolMismatch(_)) => fail(4, e),
-        Err(e) => fail(3, e),
+    let rep = control::serve(&ctrl, &cfg, &stop).map_err(Failure::Loop)?;
+    let record = rep.record(&RunInfo {
+        policy,
+        mode: a.mode,
+        wait: a.wait,
+        gain_source: &gain_source,
+    });
+    if let Some(p) = &a.report {
+        grasp_records::write_json(p, &record).map_err(Failure::Report)?;
     }
+    let (c, w) = (&record.sequence, &record.watchdog);
+    eprintln!(
+        "rt-loop: {} refused, {} gaps, {} duplicates, {} reordered, {} stale spells, {} recoveries, {} plant losses",
+        record.rejected_samples,
+        c.gaps,
+        c.duplicates,
+        c.reordered,
+        w.stale_transitions,
+        w.recoveries,
+        record.plant.losses
+    );
+    eprintln!(
+        "rt-loop: {} cycles ({:?}), compute p50 {} ns, p99 {} ns, max {} ns; {}",
+        record.cycles,
+        record.end,
+        record.compute_ns.p50,
+        record.compute_ns.p99,
+        record.compute_ns.max,
+        rep.grant.summary()
+    );
+    Ok(record.end)
 }

@@ -29,12 +29,28 @@
 //! # Watchdog
 //!
 //! The sensor is *stale* when no fresh valid sample has arrived for `stale_after_periods`
-//! periods of the controller's own clock, or when `stale_after_periods` samples in a row were
+//! periods of the watchdog's clock, or when `stale_after_periods` samples in a row were
 //! refused, or when the plant process is lost. The watchdog is armed by the first sample after
-//! (re)connection. While stale, the loop publishes the safe hold once per period on its own
-//! clock (a *heartbeat*, stamped with the last `seq` seen), or as the answer to a refused
-//! sample. The first fresh valid sample ends the stale spell (*recovered*) and control resumes
-//! at once. Transitions are counted and logged in the [`EventLog`] with their time.
+//! (re)connection. The first fresh valid sample ends a stale spell (*recovered*) and control
+//! resumes at once. Transitions are counted and logged in the [`EventLog`] with their time on
+//! the watchdog's clock.
+//!
+//! Every method takes the controller's clock (`now_ns`, CLOCK_MONOTONIC); which clock the
+//! watchdog runs on depends on the plant's timing mode ([`SupervisorConfig::mode`]):
+//!
+//! * **Real time**: the controller's own clock. While stale, the loop publishes the safe hold
+//!   once per period on that clock (a *heartbeat*, stamped with the last `seq` seen), or as the
+//!   answer to a refused sample.
+//! * **Lock-step**: the plant's clock, read from the samples: sample `seq` is at `seq` periods
+//!   (the plant sends one sample per period and steps only on the answer, so its time stands
+//!   still while it waits). The passed-in clock decides nothing: a plant that is slow to send
+//!   its next sample (a loaded machine) is not a stale sensor, and no heartbeat is sent (the
+//!   plant would not apply it: its clock waits for the answer). The timeout is judged when a
+//!   sample arrives: a sample `stale_after_periods` or more periods after the last fresh one
+//!   (the plant dropped or could not deliver the ones in between) makes the sensor stale first,
+//!   then, if it is fresh and valid itself, recovers it. Refusals in a row count as in real time.
+//!   Event times are plant times then, and a run's supervisor decisions depend only on its
+//!   samples.
 //!
 //! # Safe hold
 //!
@@ -47,11 +63,11 @@
 //! carries [`SAFE_HOLD_FLAG`] in `flags`, its friction angles and grip status are those of the
 //! hold forces at the last measured angle, and `compute_ns` is 0.
 
+use grasp_config::{Scenario, TimingMode};
 use grasp_core::controller::{ControlOutput, Controller};
 use grasp_core::friction::angle_of;
 use grasp_core::policy::{GripStatus, KSource};
 use grasp_core::real::rotate;
-use grasp_config::Scenario;
 use grasp_ipc::SAFE_HOLD_FLAG;
 use grasp_ipc::{CommandSample, DecodeError, SensorSample};
 
@@ -174,13 +190,16 @@ pub struct SupervisorConfig {
     pub limits: Limits,
     /// Friction coefficient (for the grip status of the hold).
     pub mu: f64,
-    /// Ask whether a silent plant is alive every this many periods while stale.
+    /// Ask whether a silent plant is alive every this many periods while stale (real time).
     pub liveness_check_periods: u32,
+    /// The plant's timing mode: which clock the watchdog runs on (see the module
+    /// documentation).
+    pub mode: TimingMode,
 }
 
 impl SupervisorConfig {
-    /// The settings of a scenario's `[watchdog]` section.
-    pub fn from_scenario(s: &Scenario) -> Self {
+    /// The settings of a scenario's `[watchdog]` section, for a plant in `mode`.
+    pub fn from_scenario(s: &Scenario, mode: TimingMode) -> Self {
         let w = &s.watchdog;
         Self {
             stale_after_periods: w.stale_after_periods,
@@ -194,7 +213,12 @@ impl SupervisorConfig {
             },
             mu: s.friction.mu,
             liveness_check_periods: w.liveness_check_periods,
+            mode,
         }
+    }
+
+    fn lockstep(&self) -> bool {
+        self.mode == TimingMode::Lockstep
     }
 
     fn stale_after_ns(&self) -> u64 {
@@ -226,7 +250,7 @@ pub struct Counters {
     pub stale_transitions: u64,
     /// Transitions back to control.
     pub recoveries: u64,
-    /// Time of the first stale transition, CLOCK_MONOTONIC ns (0: none).
+    /// Time of the first stale transition, on the watchdog's clock, ns (0: none).
     pub first_stale_ns: u64,
     /// Longest ns from the last fresh sample to a timeout stale transition (detection time).
     pub max_detect_ns: u64,
@@ -240,11 +264,23 @@ pub struct Counters {
     pub plant_returns: u64,
 }
 
+/// What a control command does, for the loop's counters (the rest of the controller's output
+/// is in the command).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Outcome {
+    /// What the command does at the contacts.
+    pub status: GripStatus,
+    /// Where its k came from.
+    pub source: KSource,
+    /// Its k was limited to the grip force limit.
+    pub force_limited: bool,
+}
+
 /// What to do with a sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Action {
     /// A fresh valid sample: send this control command.
-    Control(CommandSample, ControlOutput<f64>),
+    Control(CommandSample, Outcome),
     /// A refused sample: send this safe hold as its answer.
     Hold(CommandSample),
     /// Not answered (duplicate or reordered).
@@ -274,6 +310,7 @@ pub struct Supervisor<'c> {
     stale_since_ns: u64,
     next_hold_ns: u64,
     next_liveness_ns: u64,
+    plant_ns: u64,
     hold: HoldState,
     /// Counters.
     pub counters: Counters,
@@ -297,6 +334,7 @@ impl<'c> Supervisor<'c> {
             stale_since_ns: 0,
             next_hold_ns: 0,
             next_liveness_ns: 0,
+            plant_ns: 0,
             hold: HoldState::default(),
             counters: Counters::default(),
             events: EventLog::default(),
@@ -316,6 +354,30 @@ impl<'c> Supervisor<'c> {
     /// The last sequence number seen (0 before any).
     pub fn last_seq(&self) -> u64 {
         self.last_seq.unwrap_or(0)
+    }
+
+    /// The settings in force.
+    pub fn config(&self) -> &SupervisorConfig {
+        &self.cfg
+    }
+
+    /// The watchdog's clock when the controller's clock reads `now_ns`: `now_ns` in real time;
+    /// in lock-step the plant's time of the last sample (the plant's clock stands still while
+    /// it waits for an answer).
+    pub fn clock_ns(&self, now_ns: u64) -> u64 {
+        if self.cfg.lockstep() {
+            self.plant_ns
+        } else {
+            now_ns
+        }
+    }
+
+    /// Whether a wait that ended without a sample should ask whether the plant process is
+    /// alive: before the first sample since the (re)connection (the watchdog is not armed),
+    /// and always in lock-step (where the watchdog never times out on silence: a silent
+    /// lock-step plant is stalled or gone).
+    pub fn ask_after_silence(&self) -> bool {
+        !self.armed || self.cfg.lockstep()
     }
 
     fn log(&mut self, kind: EventKind, t_ns: u64, span_ns: u64) {
@@ -383,6 +445,7 @@ impl<'c> Supervisor<'c> {
 
     /// A sample the link could not decode (its `seq` is unreadable): counted, not answered.
     pub fn on_undecodable(&mut self, reason: Reject, now_ns: u64) {
+        let now_ns = self.clock_ns(now_ns);
         self.arm(now_ns);
         self.refuse(reason, now_ns);
     }
@@ -390,6 +453,11 @@ impl<'c> Supervisor<'c> {
     /// A decoded sensor sample (not the end-of-run marker): what to send.
     pub fn on_sample(&mut self, s: &SensorSample, now_ns: u64) -> Action {
         let seq = s.seq;
+        let now_ns = if self.cfg.lockstep() {
+            seq.saturating_mul(self.cfg.period_ns)
+        } else {
+            now_ns
+        };
         if let Some(last) = self.last_seq {
             if seq == last && s.time_ns <= self.last_time_ns {
                 self.counters.duplicates += 1;
@@ -410,6 +478,10 @@ impl<'c> Supervisor<'c> {
                 self.counters.missing = self.counters.missing.saturating_add(seq - last - 1);
             }
         }
+        if self.cfg.lockstep() {
+            // The plant's clock moved to this sample's time.
+            self.plant_ns = now_ns;
+        }
         let frozen = self.last_seq.is_some()
             && s.time_ns == self.last_time_ns
             && s.state
@@ -421,46 +493,73 @@ impl<'c> Supervisor<'c> {
         self.last_state = s.state;
         self.arm(now_ns);
 
-        let verdict = if s.state.iter().any(|v| !v.is_finite()) {
-            Err(Reject::NonFinite)
+        let screened = if s.state.iter().any(|v| !v.is_finite()) {
+            Some(Reject::NonFinite)
         } else if frozen {
-            Err(Reject::Frozen)
-        } else if let Some(r) = self.cfg.limits.check(&s.state) {
-            Err(r)
+            Some(Reject::Frozen)
         } else {
-            self.control(s)
+            self.cfg.limits.check(&s.state)
         };
-        match verdict {
-            Ok((cmd, out)) => {
-                self.last_fresh_ns = now_ns;
-                self.refused_run = 0;
-                self.recover(now_ns);
-                self.hold.equilibrating = out.equilibrating_n;
-                self.hold.phi = s.state[4];
-                if out.status == GripStatus::Held {
-                    self.hold.k = out.k_n;
-                    self.hold.k_source = out.source as u8;
+        let reason = match screened {
+            Some(r) => r,
+            None => match self.ctrl.step(&s.state) {
+                Ok(out) => {
+                    let cmd = CommandSample::from_output(seq, &out);
+                    // The last gate before anything is sent.
+                    if cmd.validate().is_ok() {
+                        return self.controlled(cmd, &out, s.state[4], now_ns);
+                    }
+                    Reject::StepRefused
                 }
-                Action::Control(cmd, out)
-            }
-            Err(reason) => {
-                self.refuse(reason, now_ns);
-                self.counters.hold_answers += 1;
-                if self.stale {
-                    self.next_hold_ns = now_ns.saturating_add(self.cfg.period_ns);
-                }
-                Action::Hold(self.hold_command(seq))
-            }
-        }
+                Err(_) => Reject::StepRefused,
+            },
+        };
+        self.refused(reason, seq, now_ns)
     }
 
-    fn control(&self, s: &SensorSample) -> Result<(CommandSample, ControlOutput<f64>), Reject> {
-        let out = self.ctrl.step(&s.state).map_err(|_| Reject::StepRefused)?;
-        let cmd = CommandSample::from_output(s.seq, &out);
-        if cmd.validate().is_err() {
-            return Err(Reject::StepRefused);
+    /// A fresh valid sample and its command. In lock-step the timeout is judged here first, on
+    /// the plant's time of the sample, so that the sample then recovers the spell.
+    fn controlled(
+        &mut self,
+        cmd: CommandSample,
+        out: &ControlOutput<f64>,
+        phi: f64,
+        now_ns: u64,
+    ) -> Action {
+        if self.cfg.lockstep() {
+            self.check_timeout(now_ns);
         }
-        Ok((cmd, out))
+        self.last_fresh_ns = now_ns;
+        self.refused_run = 0;
+        self.recover(now_ns);
+        self.hold.equilibrating = out.equilibrating_n;
+        self.hold.phi = phi;
+        if out.status == GripStatus::Held {
+            self.hold.k = out.k_n;
+            self.hold.k_source = out.source as u8;
+        }
+        Action::Control(
+            cmd,
+            Outcome {
+                status: out.status,
+                source: out.source,
+                force_limited: out.force_limited,
+            },
+        )
+    }
+
+    /// A refused sample: counted, answered with the safe hold. In lock-step the timeout is
+    /// judged after the refusal, which names the cause when both hold.
+    fn refused(&mut self, reason: Reject, seq: u64, now_ns: u64) -> Action {
+        self.refuse(reason, now_ns);
+        if self.cfg.lockstep() {
+            self.check_timeout(now_ns);
+        }
+        self.counters.hold_answers += 1;
+        if self.stale {
+            self.next_hold_ns = now_ns.saturating_add(self.cfg.period_ns);
+        }
+        Action::Hold(self.hold_command(seq))
     }
 
     /// The safe-hold command, answering sample `seq` (see the module documentation).
@@ -517,13 +616,13 @@ impl<'c> Supervisor<'c> {
 
     /// Called every time round the loop: declares the sensor stale on timeout and returns the
     /// heartbeat hold when one is due.
+    /// In lock-step it does nothing: the timeout is judged on each sample's plant time, and no
+    /// heartbeat is sent.
     pub fn on_tick(&mut self, now_ns: u64) -> Option<CommandSample> {
-        if !self.armed {
+        if !self.armed || self.cfg.lockstep() {
             return None;
         }
-        if !self.stale && now_ns.saturating_sub(self.last_fresh_ns) >= self.cfg.stale_after_ns() {
-            self.enter_stale(now_ns, StaleCause::Timeout);
-        }
+        self.check_timeout(now_ns);
         if self.stale && now_ns >= self.next_hold_ns {
             self.counters.heartbeats += 1;
             self.next_hold_ns = now_ns.saturating_add(self.cfg.period_ns);
@@ -532,9 +631,28 @@ impl<'c> Supervisor<'c> {
         None
     }
 
-    /// Whether the loop should ask now whether the plant process is alive (while stale, every
-    /// `liveness_check_periods` periods).
+    /// Declares the sensor stale when the last fresh sample is `stale_after_periods` periods
+    /// old. In real time at `now_ns`, when the loop looked; in lock-step at the plant time the
+    /// timeout was reached (the plant's clock jumped past it with this sample).
+    fn check_timeout(&mut self, now_ns: u64) {
+        let limit = self.cfg.stale_after_ns();
+        if self.armed && !self.stale && now_ns.saturating_sub(self.last_fresh_ns) >= limit {
+            let at = if self.cfg.lockstep() {
+                self.last_fresh_ns.saturating_add(limit)
+            } else {
+                now_ns
+            };
+            self.enter_stale(at, StaleCause::Timeout);
+        }
+    }
+
+    /// Whether the loop should ask now whether the plant process is alive (real time: while
+    /// stale, every `liveness_check_periods` periods; never in lock-step, see
+    /// [`Self::ask_after_silence`]).
     pub fn liveness_due(&mut self, now_ns: u64) -> bool {
+        if self.cfg.lockstep() {
+            return false;
+        }
         if self.stale && self.armed && now_ns >= self.next_liveness_ns {
             let every = self
                 .cfg
@@ -548,9 +666,9 @@ impl<'c> Supervisor<'c> {
     }
 
     /// How long the loop may wait for the next sample before it must call [`Self::on_tick`]
-    /// again, ns, at most `cap_ns`.
+    /// again, ns, at most `cap_ns` (always `cap_ns` in lock-step).
     pub fn wait_ns(&self, now_ns: u64, cap_ns: u64) -> u64 {
-        let until = if !self.armed {
+        let until = if !self.armed || self.cfg.lockstep() {
             return cap_ns;
         } else if self.stale {
             self.next_hold_ns
@@ -562,6 +680,7 @@ impl<'c> Supervisor<'c> {
 
     /// The plant process left (`dead == false`) or was found dead and cleaned up.
     pub fn plant_lost(&mut self, now_ns: u64, dead: bool) {
+        let now_ns = self.clock_ns(now_ns);
         self.counters.plant_losses += 1;
         self.log(EventKind::PlantLost { dead }, now_ns, 0);
         self.enter_stale(now_ns, StaleCause::PlantLost);
@@ -571,10 +690,13 @@ impl<'c> Supervisor<'c> {
     /// A plant process connected again: sequence tracking starts afresh, the safe hold stays
     /// until its first fresh sample.
     pub fn plant_back(&mut self, now_ns: u64) {
+        let now_ns = self.clock_ns(now_ns);
         self.counters.plant_returns += 1;
         self.log(EventKind::PlantBack, now_ns, 0);
         self.last_seq = None;
         self.last_time_ns = 0;
+        // A new plant's clock starts again (its first sample is at 0 periods).
+        self.plant_ns = 0;
         self.refused_run = 0;
         self.armed = false;
     }
@@ -601,6 +723,14 @@ mod tests {
             },
             mu: PAPER.mu,
             liveness_check_periods: 10,
+            mode: TimingMode::Realtime,
+        }
+    }
+
+    fn lockstep() -> SupervisorConfig {
+        SupervisorConfig {
+            mode: TimingMode::Lockstep,
+            ..cfg()
         }
     }
 
@@ -745,11 +875,11 @@ mod tests {
     fn the_hold_keeps_the_last_feasible_squeeze() {
         let ctrl = Controller::new(&PAPER).unwrap();
         let mut sut = Supervisor::new(&ctrl, cfg());
-        let a = match sut.on_sample(&sample(0, near_target(0)), 0) {
-            Action::Control(_, out) => out,
+        let (a, outcome) = match sut.on_sample(&sample(0, near_target(0)), 0) {
+            Action::Control(c, o) => (c, o),
             other => panic!("{other:?}"),
         };
-        assert_eq!(a.status, GripStatus::Held);
+        assert_eq!(outcome.status, GripStatus::Held);
         // Pretend a later command pulled: its k is not kept, its equilibrating part is.
         sut.hold.equilibrating = [0.5, 1.0, 0.5, 1.0];
         let h = sut.hold_command(7);
@@ -783,6 +913,76 @@ mod tests {
         assert_eq!(
             sut.events.to_vec()[0].kind,
             EventKind::Stale(StaleCause::Refused)
+        );
+    }
+
+    #[test]
+    fn lockstep_watchdog_ignores_the_wall_clock() {
+        let ctrl = Controller::new(&PAPER).unwrap();
+        let mut sut = Supervisor::new(&ctrl, lockstep());
+        // A loaded machine: 50 periods of wall time between consecutive samples.
+        for i in 0..20 {
+            let wall = i * 50 * T;
+            assert!(sut.on_tick(wall).is_none(), "no heartbeat in lock-step");
+            assert!(!sut.liveness_due(wall));
+            assert_eq!(sut.wait_ns(wall, 50_000_000), 50_000_000);
+            controlled(sut.on_sample(&sample(i, near_target(i)), wall));
+            assert!(sut.on_tick(wall + 49 * T).is_none());
+        }
+        assert!(!sut.is_stale());
+        assert_eq!(sut.counters, Counters::default());
+        assert!(sut.ask_after_silence());
+    }
+
+    #[test]
+    fn lockstep_samples_missing_for_stale_after_periods_make_a_stale_spell_in_plant_time() {
+        let ctrl = Controller::new(&PAPER).unwrap();
+        let mut sut = Supervisor::new(&ctrl, lockstep());
+        let wall = 777 * T; // never read in lock-step
+        controlled(sut.on_sample(&sample(0, near_target(0)), wall));
+        controlled(sut.on_sample(&sample(1, near_target(1)), wall));
+        // Two dropped (2, 3): sample 4 comes 3 periods after the last fresh one.
+        controlled(sut.on_sample(&sample(4, near_target(4)), wall));
+        assert!(!sut.is_stale(), "the fresh sample 4 recovered at once");
+        // One dropped (7): 2 periods, below the threshold.
+        controlled(sut.on_sample(&sample(5, near_target(5)), wall));
+        controlled(sut.on_sample(&sample(6, near_target(6)), wall));
+        controlled(sut.on_sample(&sample(8, near_target(8)), wall));
+        let c = sut.counters;
+        assert_eq!((c.stale_transitions, c.recoveries), (1, 1));
+        assert_eq!((c.gaps, c.missing), (2, 3));
+        assert_eq!(c.max_detect_ns, 3 * T);
+        assert_eq!(c.first_stale_ns, 4 * T);
+        assert_eq!(c.max_stale_ns, 0);
+        let ev = sut.events.to_vec();
+        assert_eq!(ev.len(), 2);
+        assert_eq!(ev[0].kind, EventKind::Stale(StaleCause::Timeout));
+        // Stale from the plant time the timeout was reached, logged with the sample that showed it.
+        assert_eq!((ev[0].t_ns, ev[0].seq, ev[0].span_ns), (4 * T, 4, 3 * T));
+        assert_eq!(ev[1].kind, EventKind::Recovered);
+        assert_eq!((ev[1].t_ns, ev[1].seq), (4 * T, 4));
+    }
+
+    #[test]
+    fn lockstep_refusals_in_a_row_still_make_the_sensor_stale() {
+        let ctrl = Controller::new(&PAPER).unwrap();
+        let mut sut = Supervisor::new(&ctrl, lockstep());
+        controlled(sut.on_sample(&sample(0, near_target(0)), 0));
+        let mut far = near_target(1);
+        far[0] += 5.0;
+        for i in 1..4 {
+            held(sut.on_sample(&sample(i, far), 0));
+        }
+        assert!(sut.is_stale());
+        assert!(sut.on_tick(u64::MAX).is_none(), "no heartbeat in lock-step");
+        controlled(sut.on_sample(&sample(4, near_target(4)), 0));
+        let kinds: Vec<_> = sut.events.iter().map(|e| (e.kind, e.t_ns)).collect();
+        assert_eq!(
+            kinds,
+            vec![
+                (EventKind::Stale(StaleCause::Refused), 3 * T),
+                (EventKind::Recovered, 4 * T)
+            ]
         );
     }
 

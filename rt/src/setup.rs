@@ -79,21 +79,6 @@ pub fn set_fifo(priority: i32) -> io::Result<()> {
     }
 }
 
-/// The CPUs this thread may run on (its affinity mask), in increasing order.
-pub fn allowed_cpus() -> io::Result<Vec<usize>> {
-    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes at most
-    // size_of::<cpu_set_t>() bytes into it; CPU_ISSET reads inside it (cpu < CPU_SETSIZE).
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return Err(io::Error::last_os_error());
-        }
-        Ok((0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect())
-    }
-}
-
 /// Tries memory locking, pinning (when `cpu` is given) and SCHED_FIFO (when `fifo` is given).
 pub fn setup(cpu: Option<usize>, fifo: Option<i32>) -> RtGrant {
     let mut g = RtGrant::default();
@@ -178,7 +163,6 @@ pub fn terminated(flag: &AtomicBool) -> bool {
 
 #[cfg(test)]
 mod tests {
-    #![allow(clippy::expect_used)]
     use super::*;
 
     #[test]
@@ -191,12 +175,5 @@ mod tests {
         // A deadline in the past returns at once.
         sleep_until_ns(start);
         assert!(monotonic_ns() - woke < 1_000_000_000);
-    }
-
-    #[test]
-    fn this_thread_may_run_on_at_least_one_cpu() {
-        let cpus = allowed_cpus().expect("affinity mask");
-        assert!(!cpus.is_empty());
-        assert!(cpus.windows(2).all(|w| w[0] < w[1]));
     }
 }

@@ -54,7 +54,7 @@ fn lockstep_with_faults(dir: &Scratch, label: &str) -> (serde_json::Value, serde
         dir,
         &format!("{label}-rt"),
         "rt-loop",
-        &rt_args(&paper(), &id, &report, &[]),
+        &rt_args(&paper(), &id, &report, &["--mode", "lockstep"]),
     );
     let faults = [
         "drop:0.01",
@@ -682,7 +682,12 @@ fn lockstep_plant_waits_for_a_restarted_controller() {
         &dir,
         "rt1",
         "rt-loop",
-        &rt_args(&paper(), &id, &dir.join("rt1.json"), &[]),
+        &rt_args(
+            &paper(),
+            &id,
+            &dir.join("rt1.json"),
+            &["--mode", "lockstep"],
+        ),
     );
     thread::sleep(Duration::from_millis(800));
     assert!(
@@ -697,7 +702,7 @@ fn lockstep_plant_waits_for_a_restarted_controller() {
         &dir,
         "rt2",
         "rt-loop",
-        &rt_args(&paper(), &id, &report2, &[]),
+        &rt_args(&paper(), &id, &report2, &["--mode", "lockstep"]),
     );
     plant.wait_ok(Duration::from_secs(180));
     rt2.wait_ok(LIMIT);
