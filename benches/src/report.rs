@@ -189,6 +189,10 @@ fn target(
     })
 }
 
+/// The goal for the full loop's busy-poll round trip over the raw iceoryx2 floor, at p50 and
+/// at p99, in the same run.
+const LOOP_OVER_FLOOR_GOAL: f64 = 1.2;
+
 /// The targets of the issue, each measured and judged (never asserted).
 pub fn targets(compute: &Value, ipc: &Value, lt: &Value) -> Vec<Value> {
     let median = |id: &str| {
@@ -249,21 +253,21 @@ pub fn targets(compute: &Value, ipc: &Value, lt: &Value) -> Vec<Value> {
             .zip(floor)
             .and_then(|(f, b)| Some(f[q].as_f64()? / b[q].as_f64()?));
         let by = r.map_or("not measured".into(), |r| {
-            if r <= 1.3 {
+            if r <= LOOP_OVER_FLOOR_GOAL {
                 format!("{r:.2}x the floor")
             } else {
                 format!(
-                    "{r:.2}x the floor: {:.0}% over the 1.3x goal",
-                    (r / 1.3 - 1.0) * 100.0
+                    "{r:.2}x the floor: {:.0}% over the {LOOP_OVER_FLOOR_GOAL}x goal",
+                    (r / LOOP_OVER_FLOOR_GOAL - 1.0) * 100.0
                 )
             }
         });
         out.push(target(
             &format!("full loop busy-poll {q} over the raw iceoryx2 floor"),
-            "<= 1.3x",
+            &format!("<= {LOOP_OVER_FLOOR_GOAL}x"),
             r.map(round2),
             "times",
-            r.map(|r| r <= 1.3),
+            r.map(|r| r <= LOOP_OVER_FLOOR_GOAL),
             by,
         ));
     }
@@ -603,9 +607,12 @@ pub fn markdown(r: &Value) -> String {
         );
     }
     let _ = writeln!(s, "\n`grasp-loop`: plant-side grasp-ipc link to the real `rt-loop` binary (validation, \
-        peer checks, the controller step, one event notification per send). `iceoryx2-raw`: bare \
+        screening, the watchdog, the controller step, two clock reads and the histograms per sample, \
+        one event notification per send). `iceoryx2-raw`: bare \
         iceoryx2 publish-subscribe echo, same payload types, no controller: the floor; `+notify` adds \
-        the notification grasp-ipc sends after each sample. `uds` (Unix datagram) and `udp` (127.0.0.1): \
+        the notification grasp-ipc sends after each sample; `+ahead` uses the ports as grasp-ipc does \
+        (the next chunk loaned while waiting, a received sample released after the answer; the plain \
+        floor does both between a sample and its answer). `uds` (Unix datagram) and `udp` (127.0.0.1): \
         hand-rolled byte encoding, the controller step in the peer; busy-poll is a non-blocking `recv` \
         in a loop. ROS 2 is not measured: its client libraries (rclcpp, rclpy with a DDS middleware) are not packaged in Debian and not installable from the registries this machine reaches.");
 
@@ -833,17 +840,31 @@ fn ipc_notes(out: &mut Vec<String>, missed: &dyn Fn(&str) -> bool, r: &Value) {
         let detail = match (turn, comp) {
             (Some(t), Some(c)) => format!(
                 " The floor's echo answers without doing anything; rt-loop spends {t:.0} ns (p50) between \
-                 receiving a sample and having sent its command. {c:.0} ns of it is the controller step \
-                 with its own timing; the other {:.0} ns is grasp-ipc's receive and send path (validation, \
-                 the iceoryx2 loan with its heap allocation, the notification) and rt-loop's bookkeeping \
-                 (histogram records, clock reads). The plant side of the link adds its checks too.",
+                 receiving a sample and having sent its command. {c:.0} ns of it is the screening, the \
+                 controller step and the command's checks, timed by two clock reads; the other {:.0} ns \
+                 is the send (the copy into shared memory and the delivery; the loan of the chunk, with \
+                 iceoryx2's one allocation, was made while waiting). The plant side of the link adds its \
+                 checks too.",
                 t - c
             ),
             _ => String::new(),
         };
+        let ahead = ipc_result(ipc, "iceoryx2-raw", "busy-poll+ahead")
+            .and_then(|a| Some((a["p50"].as_f64()?, a["p99"].as_f64()?)))
+            .map_or(String::new(), |(a50, a99)| {
+                format!(
+                    " grasp-ipc loans ahead and releases late (`+ahead`); a floor that does the same \
+                     measured {:.2} µs at p50: against it the loop is {:.2}x at p50 and {}x at p99.",
+                    a50 / 1000.0,
+                    f / a50,
+                    full["p99"]
+                        .as_f64()
+                        .map_or("–".into(), |x| format!("{:.2}", x / a99)),
+                )
+            });
         out.push(format!(
-            "Full loop against the floor (goal: within 1.3x): {verdict}, {:.2}x at p50 ({:.2} µs against {:.2} µs) \
-             and {}x at p99.{detail}{notify}",
+            "Full loop against the floor (goal: within {LOOP_OVER_FLOOR_GOAL}x): {verdict}, {:.2}x at p50 ({:.2} µs against {:.2} µs) \
+             and {}x at p99.{detail}{ahead}{notify}",
             f / b,
             f / 1000.0,
             b / 1000.0,

@@ -14,7 +14,11 @@
 //! Each transport runs with spinning receivers (busy-poll; for sockets a non-blocking `recv`
 //! in a loop) and with blocking ones (iceoryx2 event listener; blocking `recv`). The raw
 //! iceoryx2 floor also runs busy-poll with one event notification per send, which is what
-//! grasp-ipc does so that an event-mode peer can always be woken.
+//! grasp-ipc does so that an event-mode peer can always be woken, and busy-poll `+ahead`: the
+//! way grasp-ipc uses a port, the next send's chunk loaned while waiting and a received sample
+//! released after the answer (the plain floor loans and releases between a sample and its
+//! answer). The loop's goal is stated against the plain floor; `+ahead` shows how much of the
+//! difference is the transport's use and how much the controller.
 //!
 //! The parent is pinned to `--parent-cpu` (0), the peer to `--child-cpu` (1), both ask for
 //! SCHED_FIFO `--fifo` (80) and mlockall; refusals are reported in the JSON.
@@ -23,6 +27,7 @@
 //! trips per case after a warm-up.
 
 use std::io::{BufRead, BufReader, Write};
+use std::mem::MaybeUninit;
 use std::net::UdpSocket;
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
@@ -39,8 +44,8 @@ use benches::{machine, BenchError};
 use clap::{Parser, ValueEnum};
 use grasp_core::controller::Controller;
 use grasp_core::gains;
-use grasp_rt::{self as rt, RtGrant};
 use grasp_ipc::{CommandSample, PlantLink, SensorSample, WaitMode, END_OF_RUN};
+use grasp_rt::{self as rt, RtGrant};
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -48,6 +53,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::{ipc, Node, NodeBuilder, PortFactory, ServiceName, SignalHandlingMode};
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use serde_json::{json, Value};
 
@@ -95,6 +102,9 @@ struct Args {
     /// Internal: notify an event after each send in busy-poll mode.
     #[arg(long, hide = true)]
     notify: bool,
+    /// Internal: loan the next chunk while waiting, release a sample after the answer.
+    #[arg(long, hide = true)]
+    ahead: bool,
     /// Internal: iceoryx2 run id, or the parent's socket address.
     #[arg(long, hide = true)]
     addr: Option<String>,
@@ -136,7 +146,7 @@ impl Transport {
     fn describe(self) -> &'static str {
         match self {
             Self::GraspLoop => "plant over grasp-ipc to the real rt-loop binary (validation, peer checks, controller step)",
-            Self::IoxRaw => "bare iceoryx2 publish-subscribe ping-pong, no validation, no controller: the floor",
+            Self::IoxRaw => "bare iceoryx2 publish-subscribe ping-pong, no validation, no controller: the floor (+ahead: the next chunk loaned while waiting, a sample released after the answer, as grasp-ipc does)",
             Self::Uds => "Unix datagram socket, hand-rolled byte encoding, controller step in the peer",
             Self::Udp => "UDP on 127.0.0.1, hand-rolled byte encoding, controller step in the peer",
         }
@@ -148,15 +158,17 @@ struct Case {
     transport: Transport,
     wake: Wake,
     notify: bool,
+    ahead: bool,
 }
 
 impl Case {
     fn mode(&self) -> &'static str {
-        match (self.transport, self.wake, self.notify) {
-            (Transport::Uds | Transport::Udp, Wake::Block, _) => "blocking",
-            (_, Wake::Block, _) => "event",
-            (_, Wake::Spin, true) => "busy-poll+notify",
-            (_, Wake::Spin, false) => "busy-poll",
+        match (self.transport, self.wake, self.notify, self.ahead) {
+            (Transport::Uds | Transport::Udp, Wake::Block, _, _) => "blocking",
+            (_, Wake::Block, _, _) => "event",
+            (_, Wake::Spin, true, _) => "busy-poll+notify",
+            (_, Wake::Spin, false, true) => "busy-poll+ahead",
+            (_, Wake::Spin, false, false) => "busy-poll",
         }
     }
     fn label(&self) -> String {
@@ -164,51 +176,66 @@ impl Case {
     }
 }
 
-const ALL_CASES: [Case; 9] = [
+const ALL_CASES: [Case; 10] = [
     Case {
         transport: Transport::GraspLoop,
         wake: Wake::Spin,
         notify: false,
+        ahead: false,
     },
     Case {
         transport: Transport::IoxRaw,
         wake: Wake::Spin,
         notify: false,
+        ahead: false,
     },
     Case {
         transport: Transport::IoxRaw,
         wake: Wake::Spin,
         notify: true,
+        ahead: false,
+    },
+    Case {
+        transport: Transport::IoxRaw,
+        wake: Wake::Spin,
+        notify: false,
+        ahead: true,
     },
     Case {
         transport: Transport::Uds,
         wake: Wake::Spin,
         notify: false,
+        ahead: false,
     },
     Case {
         transport: Transport::Udp,
         wake: Wake::Spin,
         notify: false,
+        ahead: false,
     },
     Case {
         transport: Transport::GraspLoop,
         wake: Wake::Block,
         notify: false,
+        ahead: false,
     },
     Case {
         transport: Transport::IoxRaw,
         wake: Wake::Block,
         notify: false,
+        ahead: false,
     },
     Case {
         transport: Transport::Uds,
         wake: Wake::Block,
         notify: false,
+        ahead: false,
     },
     Case {
         transport: Transport::Udp,
         wake: Wake::Block,
         notify: false,
+        ahead: false,
     },
 ];
 
@@ -434,6 +461,11 @@ struct IoxEnd<
     Tx: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static,
     Rx: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + 'static,
 > {
+    /// `+ahead`: the chunk of the next send, loaned while waiting (dropped before the ports).
+    next: Option<SampleMutUninit<Svc, MaybeUninit<Tx>, ()>>,
+    /// `+ahead`: the last sample received, released at the next receive.
+    held: Option<Sample<Svc, Rx, ()>>,
+    ahead: bool,
     publisher: Publisher<Svc, Tx, ()>,
     subscriber: Subscriber<Svc, Rx, ()>,
     notifier: Notifier<Svc>,
@@ -481,7 +513,13 @@ where
     Tx: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static,
     Rx: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static,
 {
-    fn open(run_id: &str, tx: &str, rx: &str, listen: bool) -> Result<Self, BenchError> {
+    fn open(
+        run_id: &str,
+        tx: &str,
+        rx: &str,
+        listen: bool,
+        ahead: bool,
+    ) -> Result<Self, BenchError> {
         let node = NodeBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
@@ -515,6 +553,9 @@ where
             .create()
             .map_err(iox_err("publisher"))?;
         Ok(Self {
+            next: None,
+            held: None,
+            ahead,
             publisher,
             subscriber,
             notifier,
@@ -550,10 +591,12 @@ where
     }
 
     #[inline]
-    fn send(&self, value: Tx, notify: bool) -> Result<(), BenchError> {
-        self.publisher
-            .loan_uninit()
-            .map_err(iox_err("loan"))?
+    fn send(&mut self, value: Tx, notify: bool) -> Result<(), BenchError> {
+        let uninit = match self.next.take() {
+            Some(loan) => loan,
+            None => self.publisher.loan_uninit().map_err(iox_err("loan"))?,
+        };
+        uninit
             .write_payload(value)
             .send()
             .map_err(iox_err("send"))?;
@@ -565,12 +608,22 @@ where
 
     /// The next sample, waiting at most `timeout` (spinning, or on the listener).
     #[inline]
-    fn recv(&self, timeout: Duration) -> Result<Option<Rx>, BenchError> {
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Rx>, BenchError> {
         let start = Instant::now();
         let mut spins = 0u32;
         loop {
+            if self.ahead {
+                self.held = None;
+            }
             if let Some(s) = self.subscriber.receive().map_err(iox_err("receive"))? {
-                return Ok(Some(*s.payload()));
+                let value = *s.payload();
+                if self.ahead {
+                    self.held = Some(s);
+                }
+                return Ok(Some(value));
+            }
+            if self.ahead && self.next.is_none() {
+                self.next = Some(self.publisher.loan_uninit().map_err(iox_err("loan"))?);
             }
             match &self.listener {
                 Some(l) => {
@@ -596,7 +649,8 @@ fn iox_raw(case: &Case, plan: &Plan, exe: &Path) -> Result<Value, BenchError> {
     let run_id = grasp_ipc::unique_run_id();
     let block = case.wake == Wake::Block;
     let notify = block || case.notify;
-    let mut end = IoxEnd::<SensorSample, CommandSample>::open(&run_id, "ping", "pong", block)?;
+    let mut end =
+        IoxEnd::<SensorSample, CommandSample>::open(&run_id, "ping", "pong", block, case.ahead)?;
     let mut cmd = child_command(exe, plan, ChildKind::Iox, case);
     cmd.args(["--addr", &run_id]);
     let mut guard = spawn(&case.label(), &mut cmd, &plan.dir, true)?;
@@ -630,7 +684,8 @@ fn iox_child(args: &Args, grant: &RtGrant) -> Result<(), BenchError> {
         .ok_or_else(|| BenchError::Config("--addr (run id) is required".into()))?;
     let block = args.wake == Wake::Block;
     let notify = block || args.notify;
-    let mut end = IoxEnd::<CommandSample, SensorSample>::open(run_id, "pong", "ping", block)?;
+    let mut end =
+        IoxEnd::<CommandSample, SensorSample>::open(run_id, "pong", "ping", block, args.ahead)?;
     say_ready(grant, Value::Null)?;
     end.connect(Duration::from_secs(10))?;
     loop {
@@ -859,6 +914,9 @@ fn child_command(exe: &Path, plan: &Plan, kind: ChildKind, case: &Case) -> Comma
         .args(["--fifo", &plan.fifo.unwrap_or(0).to_string()]);
     if case.notify {
         cmd.arg("--notify");
+    }
+    if case.ahead {
+        cmd.arg("--ahead");
     }
     cmd
 }

@@ -126,7 +126,8 @@ fn run_loop(
         std::fs::File::create(&ctl_err).map_err(BenchError::io_path("creating", &ctl_err))?;
     let mut ctl = Command::new(&bins.rt_loop)
         .arg(&scen)
-        .args(["--run-id", &run_id, "--wait", args.wait.arg(), "--cpu", "1"])
+        .args(["--run-id", &run_id, "--mode", "realtime"])
+        .args(["--wait", args.wait.arg(), "--cpu", "1"])
         .args(["--fifo", &fifo])
         .arg("--report")
         .arg(&ctl_report)
