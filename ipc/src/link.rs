@@ -49,11 +49,13 @@
 //!
 //! # Sending
 //!
-//! A send writes into a chunk loaned while the link waited for a sample (or when the link was
-//! opened; it loans on the spot if there was no wait), and a received sample is copied out and
-//! released at the next receive: the loan (`Publisher::loan_uninit`) and the release are not on
-//! the path from a sample's arrival to its answer; the copies, the validation and the delivery
-//! are.
+//! A send writes into a chunk loaned (and written once, so that its cache lines, last read by
+//! the peer on its core, are this core's) while the link waited for a sample; it loans on the
+//! spot if there was no wait. A received sample is copied out and released at the next
+//! receive. So the loan (`Publisher::loan_uninit`) and the release are not on the path from a
+//! sample's arrival to its answer; the copies, the validation and the delivery are. Against
+//! the plain iceoryx2 ping-pong, which loans and releases on that path, this is what makes the
+//! full loop about as fast as the floor (see `benches`, `iceoryx2-raw:busy-poll+ahead`).
 //!
 //! # Allocation
 //!
@@ -553,6 +555,11 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
     fn prepare_next_send(&mut self) {
         if self.next_loan.is_none() {
             self.next_loan = self.publisher.loan_uninit().ok();
+            if let Some(loan) = &mut self.next_loan {
+                // Take the chunk's cache lines now: its last reader was the peer, on another
+                // core, and the send's copy then writes into this core's cache.
+                *loan.payload_mut() = MaybeUninit::zeroed();
+            }
         }
     }
 
