@@ -469,7 +469,11 @@ fn main() -> ExitCode {
     if let Some(p) = &a.report {
         let r = rec::RtReport {
             policy,
-            gain_source: "firmware gain table (PIL, f32)".into(),
+            gain_source: rec::GainSourceRecord::Firmware {
+                table: scenario.name.clone(),
+            },
+            mode: grasp_config::TimingMode::Lockstep,
+            wait: a.wait,
             cycles: answered,
             rejected_samples: 0,
             step_errors: k.step_refused,

@@ -119,6 +119,9 @@ pub struct Spec<'a> {
     pub run_id: &'a str,
     /// `--wait` value.
     pub wait: &'a str,
+    /// `--mode` value: the plant's timing (rt-loop's watchdog runs on the plant's clock in
+    /// lock-step).
+    pub mode: &'a str,
     /// The run's folder (reports, the serial socket).
     pub dir: &'a Path,
     /// LQR alone.
@@ -138,7 +141,7 @@ pub fn start(
         (ControllerChoice::Host, _) => {
             let mut ctl = Command::new(s.bin.join("rt-loop"));
             ctl.arg(s.scenario)
-                .args(["--run-id", s.run_id, "--wait", s.wait])
+                .args(["--run-id", s.run_id, "--wait", s.wait, "--mode", s.mode])
                 .arg("--gains")
                 .arg(s.gains)
                 .arg("--report")

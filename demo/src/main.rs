@@ -177,6 +177,7 @@ fn run_once(
             gains,
             run_id: &run_id,
             wait: &wait,
+            mode: &arg_name(&a.mode),
             dir: &dir,
             lqr_alone,
             pin: a.pin,

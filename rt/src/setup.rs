@@ -1,5 +1,6 @@
 //! Real-time process set-up on Linux: memory locking, CPU pinning, SCHED_FIFO, the monotonic
-//! clock, and a termination flag for SIGINT and SIGTERM.
+//! clock with absolute-deadline sleeps on it, and a termination flag for SIGINT, SIGTERM and
+//! SIGHUP.
 //!
 //! Each request is tried once at start-up; a refusal (no CAP_SYS_NICE or CAP_IPC_LOCK, a
 //! container without RT budget) is reported in an [`RtGrant`] so the caller can say so once,
@@ -104,7 +105,9 @@ pub fn setup(cpu: Option<usize>, fifo: Option<i32>) -> RtGrant {
     g
 }
 
-/// The monotonic clock (CLOCK_MONOTONIC), ns.
+/// The monotonic clock (CLOCK_MONOTONIC), ns. A vDSO call, no system call (about 20 to 50 ns
+/// on a VM with a TSC clock source).
+#[inline]
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
@@ -115,6 +118,28 @@ pub fn monotonic_ns() -> u64 {
     (ts.tv_sec as u64)
         .wrapping_mul(1_000_000_000)
         .wrapping_add(ts.tv_nsec as u64)
+}
+
+/// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (`clock_nanosleep` with `TIMER_ABSTIME`:
+/// an absolute deadline, so a late wake-up or a preemption never shifts the next one). Returns
+/// at once when the deadline has passed, and early when a signal handler ran (EINTR), so that
+/// the caller can look at its termination flag; callers re-read the clock and sleep again.
+pub fn sleep_until_ns(deadline_ns: u64) {
+    const NS: u64 = 1_000_000_000;
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / NS) as libc::time_t,
+        tv_nsec: (deadline_ns % NS) as libc::c_long,
+    };
+    // SAFETY: ts is a valid timespec living across the call; the remainder pointer may be null
+    // (it is not written with TIMER_ABSTIME).
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        );
+    }
 }
 
 /// A flag raised by SIGINT or SIGTERM (and SIGHUP); checking it is one atomic load.
@@ -134,4 +159,21 @@ pub fn termination_flag() -> io::Result<Arc<AtomicBool>> {
 #[inline]
 pub fn terminated(flag: &AtomicBool) -> bool {
     flag.load(Ordering::Relaxed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sleep_until_ns_wakes_at_its_deadline_not_before() {
+        let start = monotonic_ns();
+        let deadline = start + 2_000_000;
+        sleep_until_ns(deadline);
+        let woke = monotonic_ns();
+        assert!(woke >= deadline, "woke {} ns early", deadline - woke);
+        // A deadline in the past returns at once.
+        sleep_until_ns(start);
+        assert!(monotonic_ns() - woke < 1_000_000_000);
+    }
 }
