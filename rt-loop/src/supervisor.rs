@@ -48,9 +48,11 @@
 //!   plant would not apply it: its clock waits for the answer). The timeout is judged when a
 //!   sample arrives: a sample `stale_after_periods` or more periods after the last fresh one
 //!   (the plant dropped or could not deliver the ones in between) makes the sensor stale first,
-//!   then, if it is fresh and valid itself, recovers it. Refusals in a row count as in real time.
-//!   Event times are plant times then, and a run's supervisor decisions depend only on its
-//!   samples.
+//!   then, if it is fresh and valid itself, recovers it; a refused sample is judged for its
+//!   refusal first, so `stale_after_periods` refusals in a row are a `Refused` spell, as in real
+//!   time. Why not the sample's `time_ns`: plant-sim stamps it with CLOCK_MONOTONIC in both
+//!   modes, so it would carry the wall clock's stalls; `seq` counts the plant's periods. Event
+//!   times are plant times then, and a run's supervisor decisions depend only on its samples.
 //!
 //! # Safe hold
 //!
