@@ -44,7 +44,7 @@ impl std::fmt::Display for ArgError {
                 max_s,
             } => write!(
                 f,
-                "{flag} {value}: give a number of seconds from {min_s} to {max_s}"
+                "{flag} {value:?}: give a number of seconds from {min_s} to {max_s}"
             ),
             Self::StaleAfterPeriods(n) => {
                 write!(f, "--stale-after-periods {n}: give 1 to 100000")
