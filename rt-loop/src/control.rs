@@ -317,7 +317,7 @@ fn recv(
             // A peer that left shows up here as in `recv_until_ns`.
             return link.recv_until_ns(now);
         }
-        rt::sleep_until_ns(deadline_ns.min(now.saturating_add(POLL_SLEEP_NS)));
+        rt::clock::sleep_until_ns_or_signal(deadline_ns.min(now.saturating_add(POLL_SLEEP_NS)));
     }
 }
 
@@ -360,7 +360,7 @@ fn lose_plant(
         if give_up.is_some_and(|t| now >= t) {
             return Some(EndReason::PlantGone);
         }
-        rt::sleep_until_ns(now.saturating_add(pause));
+        rt::clock::sleep_until_ns_or_signal(now.saturating_add(pause));
     }
 }
 

@@ -40,6 +40,24 @@ fn timespec_of(deadline_ns: u64) -> libc::timespec {
     }
 }
 
+/// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (`clock_nanosleep` with `TIMER_ABSTIME`:
+/// an absolute deadline, so a late wake-up or a preemption never shifts the next one). Returns
+/// at once when the deadline has passed, and early when a signal handler ran (EINTR), so that
+/// the caller can look at its termination flag; callers re-read the clock and sleep again.
+pub fn sleep_until_ns_or_signal(deadline_ns: u64) {
+    let ts = timespec_of(deadline_ns);
+    // SAFETY: `ts` is a valid timespec that lives across the call; the remaining-time pointer
+    // may be null with TIMER_ABSTIME.
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            core::ptr::null_mut(),
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,8 +1,9 @@
 //! What a real-time process of this project needs from Linux, apart from its link:
 //!
-//! * [`setup`]: memory locking, CPU pinning, SCHED_FIFO, the monotonic clock, absolute-deadline
-//!   sleeps and the termination flag for SIGINT, SIGTERM and SIGHUP.
-//! * [`clock`]: sleeping until an absolute CLOCK_MONOTONIC deadline, integer nanoseconds.
+//! * [`setup`](mod@setup): memory locking, CPU pinning, SCHED_FIFO, the monotonic clock and the
+//!   termination flag for SIGINT, SIGTERM and SIGHUP.
+//! * [`clock`]: sleeping until an absolute CLOCK_MONOTONIC deadline, integer nanoseconds
+//!   (resumed after a signal, or returning early on one).
 //! * [`event_log`]: one event type ([`event_log::Event`]) and a bounded, preallocated record
 //!   of a loop's events, written from inside the loop without allocating and read after it.
 

@@ -120,28 +120,6 @@ pub fn monotonic_ns() -> u64 {
         .wrapping_add(ts.tv_nsec as u64)
 }
 
-/// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (`clock_nanosleep` with `TIMER_ABSTIME`:
-/// an absolute deadline, so a late wake-up or a preemption never shifts the next one). Returns
-/// at once when the deadline has passed, and early when a signal handler ran (EINTR), so that
-/// the caller can look at its termination flag; callers re-read the clock and sleep again.
-pub fn sleep_until_ns(deadline_ns: u64) {
-    const NS: u64 = 1_000_000_000;
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / NS) as libc::time_t,
-        tv_nsec: (deadline_ns % NS) as libc::c_long,
-    };
-    // SAFETY: ts is a valid timespec living across the call; the remainder pointer may be null
-    // (it is not written with TIMER_ABSTIME).
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        );
-    }
-}
-
 /// A flag raised by SIGINT or SIGTERM (and SIGHUP); checking it is one atomic load.
 pub fn termination_flag() -> io::Result<Arc<AtomicBool>> {
     let flag = Arc::new(AtomicBool::new(false));
@@ -169,11 +147,11 @@ mod tests {
     fn sleep_until_ns_wakes_at_its_deadline_not_before() {
         let start = monotonic_ns();
         let deadline = start + 2_000_000;
-        sleep_until_ns(deadline);
+        crate::clock::sleep_until_ns_or_signal(deadline);
         let woke = monotonic_ns();
         assert!(woke >= deadline, "woke {} ns early", deadline - woke);
         // A deadline in the past returns at once.
-        sleep_until_ns(start);
+        crate::clock::sleep_until_ns_or_signal(start);
         assert!(monotonic_ns() - woke < 1_000_000_000);
     }
 }
