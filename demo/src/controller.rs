@@ -6,27 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use clap::ValueEnum;
 use grasp_records::ControllerKind;
-
-/// `--controller`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum ControllerChoice {
-    /// rt-loop on the host, f64.
-    Host,
-    /// The PIL firmware under QEMU (mps2-an386), f32, through grasp-bridge.
-    Mcu,
-}
-
-impl ControllerChoice {
-    /// The `controller` field of summary.json.
-    pub fn kind(self) -> ControllerKind {
-        match self {
-            Self::Host => ControllerKind::Host,
-            Self::Mcu => ControllerKind::McuQemu,
-        }
-    }
-}
 
 /// The firmware images of a scenario: with its grip policy, and with LQR alone.
 #[derive(Clone, Debug)]
@@ -132,13 +112,13 @@ pub struct Spec<'a> {
 
 /// Starts the chosen controller for one run.
 pub fn start(
-    choice: ControllerChoice,
+    choice: ControllerKind,
     images: Option<&Images>,
     s: &Spec<'_>,
 ) -> Result<Started, String> {
     let report = s.dir.join("rt-report.json");
     match (choice, images) {
-        (ControllerChoice::Host, _) => {
+        (ControllerKind::Host, _) => {
             let mut ctl = Command::new(s.bin.join("rt-loop"));
             ctl.arg(s.scenario)
                 .args(["--run-id", s.run_id, "--wait", s.wait, "--mode", s.mode])
@@ -158,8 +138,8 @@ pub fn start(
                 .map_err(|e| format!("starting {}: {e}", s.bin.join("rt-loop").display()))?;
             Ok(Started { child, qemu: None })
         }
-        (ControllerChoice::Mcu, None) => Err("the PIL firmware was not built".into()),
-        (ControllerChoice::Mcu, Some(img)) => {
+        (ControllerKind::McuQemu, None) => Err("the PIL firmware was not built".into()),
+        (ControllerKind::McuQemu, Some(img)) => {
             let sock = s.dir.join("pil.sock");
             let _ = std::fs::remove_file(&sock);
             let elf = if s.lqr_alone {

@@ -7,10 +7,12 @@ use std::time::{Duration, Instant};
 
 use clap::{Parser, ValueEnum};
 use grasp_config::{Scenario, TimingMode};
-use grasp_demo::controller::{self, ControllerChoice};
+use grasp_demo::controller;
 use grasp_demo::{plot, trajectory};
 use grasp_ipc::WaitMode;
-use grasp_records::{KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow};
+use grasp_records::{
+    ControllerKind, KRange, PlantSummary, RtPair, RtReport, RunFigures, Summary, TrajectoryRow,
+};
 
 mod plant;
 use plant::PlantKind;
@@ -54,8 +56,8 @@ struct Args {
     plant: PlantKind,
     /// The controller: rt-loop on the host (f64), or the PIL firmware under QEMU (f32) through
     /// grasp-bridge (builds the firmware for the scenario's gain table first).
-    #[arg(long, value_enum, default_value_t = ControllerChoice::Host)]
-    controller: ControllerChoice,
+    #[arg(long, value_enum, default_value_t = ControllerKind::Host)]
+    controller: ControllerKind,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -354,8 +356,8 @@ fn main() -> ExitCode {
         },
     };
     let images = match a.controller {
-        ControllerChoice::Host => Ok(None),
-        ControllerChoice::Mcu => make_gains(&a, &bin)
+        ControllerKind::Host => Ok(None),
+        ControllerKind::McuQemu => make_gains(&a, &bin)
             .and_then(|_| controller::build_images(&bin, &a.scenario, &a.out).map(Some)),
     };
     let runs = images.and_then(|img| {
@@ -374,7 +376,7 @@ fn main() -> ExitCode {
     };
     let mut summary = Summary {
         scenario: s.name.clone(),
-        controller: a.controller.kind(),
+        controller: a.controller,
         plant: a.plant,
         gains: a.out.join("gains.json"),
         optimized: figures(&s, &opt),

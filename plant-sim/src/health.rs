@@ -45,18 +45,9 @@ impl EventKind {
 }
 
 /// One event: what, when (CLOCK_MONOTONIC ns, comparable across the machine's processes), in
-/// which period, and for `Recovered` how long since the timeout or loss (ns).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Event {
-    /// What happened.
-    pub kind: EventKind,
-    /// When, CLOCK_MONOTONIC ns.
-    pub t_ns: u64,
-    /// The period (sample sequence number).
-    pub seq: u64,
-    /// For `Recovered`: ns since the timeout or loss; 0 otherwise.
-    pub span_ns: u64,
-}
+/// which period (`seq`, the sample sequence number), and for `Recovered` how long since the
+/// timeout or loss (`span_ns`). The one event type of both processes.
+pub type Event = grasp_rt::event_log::Event<EventKind>;
 
 /// The fixed-size event log: the first and last `EVENT_CAPACITY / 2` events.
 pub type EventLog = grasp_rt::event_log::EventLog<Event, HALF>;

@@ -768,14 +768,17 @@ pub struct RunFigures {
     pub trajectory: PathBuf,
 }
 
-/// Which controller closed the loop.
+/// Which controller closed the loop. In records `host` and `mcu-qemu`; on command lines
+/// (feature `clap`) `host` and `mcu`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
     /// rt-loop on the host, f64.
     #[default]
     Host,
     /// The PIL firmware (f32) on QEMU's mps2-an386 through grasp-bridge.
+    #[cfg_attr(feature = "clap", value(name = "mcu"))]
     McuQemu,
 }
 
