@@ -161,12 +161,6 @@ fn run(a: Args) -> Result<EndReason, Failure> {
     )
     .map_err(Failure::Args)?;
     let (fifo, unpinned_spin) = cli::fifo_priority(a.fifo, a.wait, a.cpu).map_err(Failure::Args)?;
-    if unpinned_spin {
-        eprintln!(
-            "rt-loop: busy-poll without --cpu: running at normal priority, not SCHED_FIFO (a \
-             real-time thread that spins unpinned can take the plant's CPU); --cpu N for SCHED_FIFO"
-        );
-    }
     let mut supervisor = SupervisorConfig::from_scenario(&scenario, a.mode);
     if let Some(n) = a.stale_after_periods {
         if n == 0 || n > 100_000 {
@@ -176,9 +170,15 @@ fn run(a: Args) -> Result<EndReason, Failure> {
     }
     let (spec, gain_source) =
         control::build_spec(&scenario, &a.scenario, a.gains.as_deref()).map_err(Failure::Setup)?;
-    eprintln!("rt-loop: gain from the {gain_source}");
     let policy = a.policy.unwrap_or(spec.policy);
     let ctrl = control::build_controller(&spec, policy).map_err(Failure::Setup)?;
+    eprintln!("rt-loop: gain from the {gain_source}");
+    if unpinned_spin {
+        eprintln!(
+            "rt-loop: busy-poll without --cpu: running at normal priority, not SCHED_FIFO (a \
+             real-time thread that spins unpinned can take the plant's CPU); --cpu N for SCHED_FIFO"
+        );
+    }
     let stop = rt::termination_flag().map_err(Failure::Signals)?;
     let cfg = LoopConfig {
         run_id: a.run_id,
