@@ -111,7 +111,9 @@ pub struct Counters {
     pub holds_bad_frame: u64,
     /// Of those: no answer within the answer timeout.
     pub holds_timeout: u64,
-    /// Samples superseded by a newer one before their answer (real time).
+    /// Samples whose period ended without their answer: a newer sample arrived first (real
+    /// time). The plant counted each of them as a late command (it publishes the next sample
+    /// only after judging this one), so this is at most the plant's `late_commands`.
     pub superseded: u64,
     /// Pending samples sent again after the firmware (re)started.
     pub resent: u64,
@@ -139,6 +141,11 @@ pub struct Bridge {
     cfg: Config,
     phase: Phase,
     pending: Option<Pending>,
+    /// Real time: the newest sample that arrived while `pending` was with the firmware. One
+    /// frame is in flight at a time (frames sent behind it would queue in the firmware and
+    /// every answer would come later than the one before); this one goes out when the link
+    /// is free ([`Bridge::send_queued`]).
+    queued: Option<SensorSample>,
     last: Option<CommandSample>,
     connections: u64,
     /// The counters.
@@ -185,6 +192,7 @@ impl Bridge {
             cfg,
             phase: Phase::Disconnected,
             pending: None,
+            queued: None,
             last: None,
             connections: 0,
             counters: Counters::default(),
@@ -201,7 +209,7 @@ impl Bridge {
 
     /// True when a sample waits for its answer.
     pub fn waiting(&self) -> bool {
-        self.pending.is_some()
+        self.pending.is_some() || self.queued.is_some()
     }
 
     /// The serial link to QEMU is up (the firmware boots and says `Hello`).
@@ -224,9 +232,35 @@ impl Bridge {
 
     /// A sensor sample from the plant.
     pub fn on_sensor(&mut self, sample: SensorSample, now_ns: u64) -> Option<Out> {
-        if self.pending.is_some() {
-            self.counters.superseded += 1;
+        match self.pending {
+            Some(p) if p.sent_ns.is_some() && self.phase == Phase::Ready => {
+                // The newest unanswered sample (the queued one, else the one in flight) has
+                // missed its period.
+                self.counters.superseded += 1;
+                self.queued = Some(sample);
+                None
+            }
+            _ => {
+                if self.pending.is_some() {
+                    self.counters.superseded += 1;
+                }
+                self.queued = None;
+                self.pending = Some(Pending {
+                    sample,
+                    sent_ns: None,
+                });
+                self.send_pending(now_ns)
+            }
         }
+    }
+
+    /// Real time: once nothing is in flight, the sample that arrived meanwhile goes to the
+    /// firmware. Call after every input.
+    pub fn send_queued(&mut self, now_ns: u64) -> Option<Out> {
+        if self.pending.is_some() {
+            return None;
+        }
+        let sample = self.queued.take()?;
         self.pending = Some(Pending {
             sample,
             sent_ns: None,
@@ -472,6 +506,38 @@ mod tests {
             panic!()
         };
         assert_eq!((c.seq, c.forces_n, c.flags), (1, [4.0; 4], SAFE_HOLD_FLAG));
+    }
+
+    #[test]
+    fn in_real_time_one_frame_is_in_flight_and_the_newest_sample_goes_next() {
+        let mut sut = ready();
+        assert!(sut.on_sensor(sample(1), 0).is_some());
+        // Two samples arrive before the answer to 1: neither is sent yet, 3 replaces 2.
+        assert_eq!(sut.on_sensor(sample(2), 1_000), None);
+        assert_eq!(sut.on_sensor(sample(3), 2_000), None);
+        assert_eq!(sut.send_queued(2_100), None);
+        assert!(sut.waiting());
+        // The late answer to 1 still goes to the plant (which judges it); then 3 is sent.
+        let Some(Out::ToPlant(c)) = sut.on_frame(Ok(answer(1, 1.0)), 2_500) else {
+            panic!()
+        };
+        assert_eq!(c.seq, 1);
+        let out = sut.send_queued(2_500);
+        assert!(
+            matches!(out, Some(Out::ToFirmware(Frame::Sensor(s))) if s.seq == 3),
+            "{out:?}"
+        );
+        assert_eq!(sut.send_queued(2_600), None);
+        let Some(Out::ToPlant(c)) = sut.on_frame(Ok(answer(3, 3.0)), 2_900) else {
+            panic!()
+        };
+        assert_eq!(c.seq, 3);
+        assert!(!sut.waiting());
+        let k = sut.counters;
+        assert_eq!(
+            (k.superseded, k.sensor_frames, k.answers, k.stale_answers),
+            (2, 2, 2, 0)
+        );
     }
 
     #[test]

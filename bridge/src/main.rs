@@ -12,6 +12,7 @@ mod inject;
 mod machine;
 
 use std::io::{ErrorKind, Read, Write};
+use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -19,7 +20,7 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use clap::Parser;
-use grasp_config::Scenario;
+use grasp_config::{Scenario, TimingMode};
 use grasp_core::policy::GripPolicy;
 use grasp_ipc::{ControllerLink, LinkError, WaitMode};
 use grasp_records as rec;
@@ -27,7 +28,7 @@ use grasp_rt as rt;
 use hdrhistogram::Histogram;
 use inject::Injector;
 use machine::{Bridge, Config, Out};
-use pil_proto::Frame;
+use pil_proto::{Frame, SensorFrame};
 use serde::Serialize;
 
 /// Processor-in-the-loop bridge: answers plant-sim's sensor samples with the firmware's
@@ -57,6 +58,15 @@ struct Args {
     /// How to wait for sensor samples.
     #[arg(long, value_enum, default_value_t = WaitMode::BusyPoll)]
     wait: WaitMode,
+    /// The plant's timing mode (for the report, and in real time the firmware is warmed up
+    /// before the plant is answered: QEMU translates code on its first use, about a second).
+    #[arg(long, value_enum, default_value_t = TimingMode::Lockstep)]
+    mode: TimingMode,
+    /// Real time: sensor frames sent to the firmware and answered before the link to the
+    /// plant opens (states from the scenario's initial state to its target; the answers are
+    /// dropped, the bytes not counted in the report).
+    #[arg(long, default_value_t = 200)]
+    warm_up_frames: u32,
     /// The policy the firmware was built with (for the report only).
     #[arg(long, value_enum)]
     policy: Option<GripPolicy>,
@@ -104,9 +114,13 @@ impl Serial {
     fn connect(&mut self) -> bool {
         match UnixStream::connect(&self.path) {
             Ok(s) => {
-                let _ = s.set_read_timeout(Some(Duration::from_micros(500)));
-                // A firmware that stopped reading must not block the bridge for good.
-                let _ = s.set_write_timeout(Some(Duration::from_secs(1)));
+                // Reads never block: the loop waits in `wait_readable` (ppoll, to the
+                // microsecond), not in a socket read timeout, which the kernel rounds up to
+                // whole scheduler ticks (4 ms here), and which held every sample that arrived
+                // meanwhile.
+                if s.set_nonblocking(true).is_err() {
+                    return false;
+                }
                 self.sock = Some(s);
                 self.partial.clear();
                 true
@@ -122,8 +136,39 @@ impl Serial {
         self.inject.corrupt(&mut bytes, true);
         self.bytes_to_fw += bytes.len() as u64;
         match self.sock.as_mut() {
-            Some(s) => s.write_all(&bytes).is_ok(),
+            Some(s) => write_all_nonblocking(s, &bytes),
             None => false,
+        }
+    }
+
+    /// Sends `f` uncorrupted and uncounted (the warm-up).
+    fn send_clean(&mut self, f: &Frame) -> bool {
+        let mut out = [0u8; pil_proto::MAX_WIRE];
+        let n = pil_proto::encode_with_version(f, self.version, &mut out);
+        match self.sock.as_mut() {
+            Some(s) => write_all_nonblocking(s, out.get(..n).unwrap_or(&[])),
+            None => false,
+        }
+    }
+
+    /// Waits until the socket has bytes to read (or closed), at most `timeout_ns`.
+    fn wait_readable(&self, timeout_ns: u64) {
+        let Some(s) = self.sock.as_ref() else { return };
+        let mut fds = [libc::pollfd {
+            fd: s.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
+        }];
+        let ts = libc::timespec {
+            tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+            tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: `fds` is a valid array of one pollfd for the call's duration, `ts` a valid
+        // timespec; no signal mask is passed. The result (ready, timeout or EINTR) needs no
+        // handling: the caller reads without blocking either way.
+        #[allow(unsafe_code)]
+        unsafe {
+            libc::ppoll(fds.as_mut_ptr(), 1, &ts, std::ptr::null());
         }
     }
 
@@ -153,9 +198,110 @@ impl Serial {
     }
 }
 
+/// Writes all of `bytes` to a non-blocking socket, waiting (ppoll) while its buffer is full,
+/// for at most a second: a firmware that stopped reading must not block the bridge for good.
+fn write_all_nonblocking(s: &mut UnixStream, mut bytes: &[u8]) -> bool {
+    let start = rt::monotonic_ns();
+    while !bytes.is_empty() {
+        match s.write(bytes) {
+            Ok(0) => return false,
+            Ok(n) => bytes = bytes.get(n..).unwrap_or(&[]),
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                if rt::monotonic_ns().saturating_sub(start) > 1_000_000_000 {
+                    return false;
+                }
+                std::thread::sleep(Duration::from_micros(50));
+            }
+            Err(_) => return false,
+        }
+    }
+    true
+}
+
+/// Connects to QEMU, takes the firmware's `Hello` (through the state machine, which checks
+/// the version and the design digest) and has `frames` sensor frames answered, so that QEMU
+/// has translated the controller's code before the first real-time deadline. The states go
+/// from the scenario's initial state to its target.
+fn warm_up(
+    serial: &mut Serial,
+    bridge: &mut Bridge,
+    scenario: &Scenario,
+    frames: u32,
+    timeout_ns: u64,
+) -> Result<(), (u8, String)> {
+    let start = rt::monotonic_ns();
+    let late = |what: &str| {
+        (
+            3u8,
+            format!("warm-up: {what} within {} s", timeout_ns / 1_000_000_000),
+        )
+    };
+    while serial.sock.is_none() {
+        if serial.connect() {
+            bridge.on_connected();
+        } else if rt::monotonic_ns() - start > timeout_ns {
+            return Err(late("no QEMU"));
+        } else {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    let mut dec = pil_proto::Decoder::new();
+    while bridge.phase() != machine::Phase::Ready {
+        if rt::monotonic_ns() - start > timeout_ns {
+            return Err(late("no hello"));
+        }
+        serial.wait_readable(1_000_000);
+        let frames = serial
+            .read()
+            .ok_or((3, "warm-up: QEMU closed the link".to_string()))?;
+        for b in frames.into_iter().flatten() {
+            if let Some(r) = dec.push(b) {
+                if let Some(Out::Fatal(f)) = bridge.on_frame(r, rt::monotonic_ns()) {
+                    return Err((4, f.to_string()));
+                }
+            }
+        }
+    }
+    let (x0, x1) = (scenario.run.initial_state, scenario.run.target);
+    for i in 0..frames {
+        let w = f64::from(i) / f64::from(frames.max(2) - 1);
+        let seq = u32::MAX - i;
+        let f = Frame::Sensor(SensorFrame {
+            seq,
+            time_ns: 0,
+            state: std::array::from_fn(|j| (x0[j] + w * (x1[j] - x0[j])) as f32),
+            contact_flags: 3,
+        });
+        if !serial.send_clean(&f) {
+            return Err((3, "warm-up: writing to QEMU failed".to_string()));
+        }
+        let mut answered = false;
+        while !answered {
+            if rt::monotonic_ns() - start > timeout_ns {
+                return Err(late("no answer"));
+            }
+            serial.wait_readable(1_000_000);
+            let frames = serial
+                .read()
+                .ok_or((3, "warm-up: QEMU closed the link".to_string()))?;
+            for b in frames.into_iter().flatten() {
+                if let Some(Ok(Frame::Command(c))) = dec.push(b) {
+                    answered |= c.seq == seq;
+                }
+            }
+        }
+    }
+    serial.bytes_from_fw = 0;
+    Ok(())
+}
+
 #[derive(Serialize)]
 struct PilRecord {
     scenario: String,
+    mode: TimingMode,
+    warm_up_frames: u32,
+    samples_received: u64,
     protocol_version: u8,
     sensor_frame_bytes: usize,
     command_frame_bytes: usize,
@@ -258,9 +404,10 @@ fn main() -> ExitCode {
         Ok(f) => f,
         Err(e) => return fail(1, format!("installing signal handlers: {e}")),
     };
-    let mut link = match ControllerLink::open(&a.run_id, a.wait) {
-        Ok(l) => l,
-        Err(e) => return fail(3, e),
+    let connect_timeout_ns = (a.connect_timeout_s * 1e9) as u64;
+    let warm_up_frames = match a.mode {
+        TimingMode::Realtime => a.warm_up_frames,
+        TimingMode::Lockstep => 0,
     };
     let mut bridge = Bridge::new(Config {
         answer_timeout_ns: (a.answer_timeout_ms * 1e6) as u64,
@@ -275,12 +422,30 @@ fn main() -> ExitCode {
         bytes_to_fw: 0,
         bytes_from_fw: 0,
     };
+    if warm_up_frames > 0 {
+        if let Err((code, msg)) = warm_up(
+            &mut serial,
+            &mut bridge,
+            &scenario,
+            warm_up_frames,
+            connect_timeout_ns,
+        ) {
+            return fail(code, msg);
+        }
+        eprintln!("grasp-bridge: firmware warmed up ({warm_up_frames} frames answered)");
+    }
+    let mut link = match ControllerLink::open(&a.run_id, a.wait) {
+        Ok(l) => l,
+        Err(e) => return fail(3, e),
+    };
     let Ok(mut rtt) = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3) else {
         return fail(1, "histogram");
     };
-    let connect_timeout_ns = (a.connect_timeout_s * 1e9) as u64;
     let mut lost_since = rt::monotonic_ns();
-    let mut sent_at: Option<u64> = None;
+    // Arrival times of the latest samples, by sequence number (the round trip of an answer is
+    // measured from its own sample's arrival).
+    let mut arrivals: std::collections::VecDeque<(u64, u64)> = std::collections::VecDeque::new();
+    let mut samples_received = 0u64;
     let start = rt::monotonic_ns();
     let mut first_sample: Option<u64> = None;
     let mut status_counts = rec::StatusCounts::default();
@@ -313,6 +478,11 @@ fn main() -> ExitCode {
         }
         // The plant: wait for a sample when none is pending, else just look.
         let got = if bridge.waiting() {
+            // The answer is due: wait on the socket (busy-poll: spin), looking at the plant
+            // every 100 us (in real time a new sample supersedes the pending one).
+            if a.wait == WaitMode::Event {
+                serial.wait_readable(100_000);
+            }
             link.try_recv()
         } else {
             link.recv_timeout(Duration::from_millis(1))
@@ -322,7 +492,11 @@ fn main() -> ExitCode {
             Ok(Some(s)) => {
                 let t = rt::monotonic_ns();
                 first_sample.get_or_insert(t);
-                sent_at = Some(t);
+                samples_received += 1;
+                if arrivals.len() == 8 {
+                    arrivals.pop_front();
+                }
+                arrivals.push_back((s.seq, t));
                 outs.extend(bridge.on_sensor(s, t));
             }
             Ok(None) => {}
@@ -358,6 +532,7 @@ fn main() -> ExitCode {
             }
         }
         outs.extend(bridge.on_tick(rt::monotonic_ns()));
+        outs.extend(bridge.send_queued(rt::monotonic_ns()));
         for o in outs {
             match o {
                 Out::ToFirmware(f) => {
@@ -368,7 +543,7 @@ fn main() -> ExitCode {
                 Out::ToPlant(c) => {
                     let t = rt::monotonic_ns();
                     if c.flags == 0 {
-                        if let Some(s) = sent_at {
+                        if let Some(&(_, s)) = arrivals.iter().find(|(q, _)| *q == c.seq) {
                             let _ = rtt.record(t.saturating_sub(s).max(1));
                         }
                         match c.grip_status {
@@ -404,6 +579,7 @@ fn main() -> ExitCode {
             serial.send(&Frame::StatsRequest);
             let t0 = rt::monotonic_ns();
             while bridge.stats.is_none() && rt::monotonic_ns() - t0 < 200_000_000 {
+                serial.wait_readable(1_000_000);
                 let Some(frames) = serial.read() else { break };
                 let mut dec = pil_proto::Decoder::new();
                 for b in frames.into_iter().flatten() {
@@ -427,6 +603,9 @@ fn main() -> ExitCode {
     let inj = serial.inject.injected;
     let pil = PilRecord {
         scenario: scenario.name.clone(),
+        mode: a.mode,
+        warm_up_frames,
+        samples_received,
         protocol_version: pil_proto::VERSION,
         sensor_frame_bytes: pil_proto::SENSOR_WIRE,
         command_frame_bytes: pil_proto::COMMAND_WIRE,
@@ -472,7 +651,7 @@ fn main() -> ExitCode {
             gain_source: rec::GainSourceRecord::Firmware {
                 table: scenario.name.clone(),
             },
-            mode: grasp_config::TimingMode::Lockstep,
+            mode: a.mode,
             wait: a.wait,
             cycles: answered,
             rejected_samples: 0,

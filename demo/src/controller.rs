@@ -172,16 +172,18 @@ pub fn start(
             }
             let mut b = Command::new(s.bin.join("grasp-bridge"));
             b.arg(s.scenario)
-                .args(["--run-id", s.run_id, "--wait", s.wait])
+                .args(["--run-id", s.run_id, "--wait", s.wait, "--mode", s.mode])
                 .arg("--serial")
                 .arg(&sock)
                 .arg("--report")
                 .arg(&report)
                 .arg("--pil-report")
                 .arg(s.dir.join("pil-report.json"))
-                // Emulation is slow and shares the CPUs: in lock-step only a lost frame is late.
-                .args(["--answer-timeout-ms", "3000"])
                 .stdin(Stdio::null());
+            if s.mode == "lockstep" {
+                // Emulation is slow and shares the CPUs: in lock-step only a lost frame is late.
+                b.args(["--answer-timeout-ms", "3000"]);
+            }
             if s.lqr_alone {
                 b.args(["--policy", "none"]);
             }

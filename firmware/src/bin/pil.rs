@@ -38,6 +38,7 @@ unsafe fn DefaultHandler(irqn: i16) {
     }
 }
 
+#[inline(never)]
 fn send(frame: &Frame) {
     let mut out = [0u8; pil_proto::MAX_WIRE];
     let n = pil_proto::encode(frame, &mut out);
@@ -72,9 +73,62 @@ fn command(
     c
 }
 
+/// Builds the controller into a static (its 308 bytes off the stack), in a frame of its own
+/// that is gone before the loop starts: the stack's high-water mark is the larger of the two
+/// phases, not their sum.
 #[inline(never)]
-fn build(spec: &ControllerSpec) -> Option<Controller<f32>> {
-    Controller::<f32>::new(spec).ok()
+fn build() -> Option<&'static Controller<f32>> {
+    let spec = ControllerSpec {
+        policy: POLICY.unwrap_or(TABLE.spec.policy),
+        ..TABLE.spec
+    };
+    let c = Controller::<f32>::new(&spec).ok()?;
+    let c: &'static mut Controller<f32> = cortex_m::singleton!(: Controller<f32> = c)?;
+    Some(c)
+}
+
+/// What the loop keeps between frames.
+struct Loop {
+    ctrl: &'static Controller<f32>,
+    errors: ErrorCounts,
+    answered: u32,
+}
+
+/// One received byte. The decoder's buffer lives in a static; the decoding (COBS into a
+/// buffer of its own, the decoded frame) and the answer take stack only in this call.
+#[inline(never)]
+fn on_byte(l: &mut Loop, dec: &mut pil_proto::Decoder, b: u8) {
+    if let Some(got) = dec.push(b) {
+        handle(l, got);
+    }
+}
+
+/// Handles one received frame (or receive error) and sends the answer.
+fn handle(l: &mut Loop, got: Result<Frame, FrameError>) {
+    l.errors.overrun = uart::overruns() as u16;
+    match got {
+        Ok(Frame::Sensor(s)) => {
+            probe::step_begin();
+            let r = probe::step(l.ctrl, &s.state);
+            probe::step_end();
+            l.answered = l.answered.wrapping_add(1);
+            send(&Frame::Command(command(s.seq, s.time_ns, &r, l.errors)));
+        }
+        Ok(Frame::StatsRequest) => send(&Frame::Stats(Stats {
+            answered: l.answered,
+            stack_bytes: pilstack::used(),
+            errors: l.errors,
+        })),
+        Ok(f) => l.errors.count(FrameError::UnexpectedKind {
+            kind: f.kind() as u8,
+        }),
+        Err(e) => {
+            l.errors.count(e);
+            if let FrameError::Version { found, .. } = e {
+                send(&Frame::Refuse { found });
+            }
+        }
+    }
 }
 
 #[entry]
@@ -83,11 +137,7 @@ fn main() -> ! {
     // The markers' own cost: one back-to-back pair before any step (see probe).
     probe::step_begin();
     probe::step_end();
-    let spec = ControllerSpec {
-        policy: POLICY.unwrap_or(TABLE.spec.policy),
-        ..TABLE.spec
-    };
-    let Some(ctrl) = build(&spec) else {
+    let Some(ctrl) = build() else {
         cortex_m::asm::udf()
     };
     let Some(mut rx) = uart::open() else {
@@ -97,37 +147,16 @@ fn main() -> ! {
         design_digest: TABLE.design_digest,
         boot: 0,
     }));
-    let mut dec = pil_proto::Decoder::new();
-    let mut errors = ErrorCounts::default();
-    let mut answered: u32 = 0;
+    let Some(dec) = cortex_m::singleton!(: pil_proto::Decoder = pil_proto::Decoder::new()) else {
+        cortex_m::asm::udf()
+    };
+    let mut l = Loop {
+        ctrl,
+        errors: ErrorCounts::default(),
+        answered: 0,
+    };
     loop {
         let b = uart::next_byte(&mut rx);
-        let Some(got) = dec.push(b) else {
-            continue;
-        };
-        errors.overrun = uart::overruns() as u16;
-        match got {
-            Ok(Frame::Sensor(s)) => {
-                probe::step_begin();
-                let r = probe::step(&ctrl, &s.state);
-                probe::step_end();
-                answered = answered.wrapping_add(1);
-                send(&Frame::Command(command(s.seq, s.time_ns, &r, errors)));
-            }
-            Ok(Frame::StatsRequest) => send(&Frame::Stats(Stats {
-                answered,
-                stack_bytes: pilstack::used(),
-                errors,
-            })),
-            Ok(f) => errors.count(FrameError::UnexpectedKind {
-                kind: f.kind() as u8,
-            }),
-            Err(e) => {
-                errors.count(e);
-                if let FrameError::Version { found, .. } = e {
-                    send(&Frame::Refuse { found });
-                }
-            }
-        }
+        on_byte(&mut l, dec, b);
     }
 }
