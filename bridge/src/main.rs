@@ -302,6 +302,8 @@ struct PilRecord {
     mode: TimingMode,
     warm_up_frames: u32,
     samples_received: u64,
+    /// Commands published to the plant (answers and holds).
+    commands_sent: u64,
     protocol_version: u8,
     sensor_frame_bytes: usize,
     command_frame_bytes: usize,
@@ -446,6 +448,7 @@ fn main() -> ExitCode {
     // measured from its own sample's arrival).
     let mut arrivals: std::collections::VecDeque<(u64, u64)> = std::collections::VecDeque::new();
     let mut samples_received = 0u64;
+    let mut commands_sent = 0u64;
     let start = rt::monotonic_ns();
     let mut first_sample: Option<u64> = None;
     let mut status_counts = rec::StatusCounts::default();
@@ -558,6 +561,8 @@ fn main() -> ExitCode {
                     }
                     if link.send(c).is_err() {
                         send_errors += 1;
+                    } else {
+                        commands_sent += 1;
                     }
                 }
                 Out::Fatal(f) => {
@@ -606,6 +611,7 @@ fn main() -> ExitCode {
         mode: a.mode,
         warm_up_frames,
         samples_received,
+        commands_sent,
         protocol_version: pil_proto::VERSION,
         sensor_frame_bytes: pil_proto::SENSOR_WIRE,
         command_frame_bytes: pil_proto::COMMAND_WIRE,

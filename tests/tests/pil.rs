@@ -363,3 +363,107 @@ fn kill_9_of_qemu_mid_run_holds_then_a_restarted_qemu_resumes_the_loop() {
         services_named(&id)
     );
 }
+
+/// The paper scenario, `duration_s` simulated seconds, written into `dir`.
+fn short_paper(dir: &Path, duration_s: &str) -> PathBuf {
+    let text = std::fs::read_to_string(paper()).unwrap();
+    assert!(
+        text.contains("duration_s = 3.0"),
+        "scenarios/paper.toml changed its duration"
+    );
+    let p = dir.join("paper-short.toml");
+    std::fs::write(
+        &p,
+        text.replace("duration_s = 3.0", &format!("duration_s = {duration_s}")),
+    )
+    .unwrap();
+    p
+}
+
+fn json(p: &Path) -> Value {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn realtime_mcu_demo_runs_at_the_scenario_rate_and_counts_its_late_commands() {
+    // Built (and copied) first: grasp-demo builds the same image in firmware/target below, and
+    // the other tests must not copy its build.
+    let _ = firmware();
+    let dir = Scratch::new("pil-realtime");
+    let scenario = short_paper(&dir.0, "0.3");
+    let out = dir.0.join("out");
+    let mut d = Command::new(bin("grasp-demo"));
+    d.arg(&scenario).arg("--out").arg(&out).args([
+        "--controller",
+        "mcu",
+        "--mode",
+        "realtime",
+        "--wait",
+        "event",
+    ]);
+    let o = Guard::spawn("grasp-demo", d).wait(Duration::from_secs(600));
+    assert!(o.status.success(), "grasp-demo: {}", describe(o.status, &o));
+
+    let sum = json(&out.join("summary.json"));
+    assert_eq!(sum["controller"], "mcu-qemu", "{sum:#}");
+    let figures = sum["figures"].as_array().expect("figures");
+    assert!(!figures.is_empty());
+    for f in figures {
+        let f = Path::new(f.as_str().unwrap());
+        assert!(
+            std::fs::metadata(f).map(|m| m.len() > 0).unwrap_or(false),
+            "{}",
+            f.display()
+        );
+    }
+    for run in ["optimized", "unoptimized"] {
+        let fig = &sum[run];
+        assert_eq!(fig["mode"], "realtime", "{run}: {fig:#}");
+        assert_eq!(fig["cycles"], 300, "{run}");
+        let plant = json(&out.join(run).join("plant-summary.json"));
+        let rtr = json(&out.join(run).join("rt-report.json"));
+        let pil = json(&out.join(run).join("pil-report.json"));
+        // Item by item as the host rt-loop run reports them: the plant's count in the summary.
+        assert_eq!(plant["mode"], "realtime");
+        assert_eq!(fig["late_commands"], plant["late_commands"], "{run}");
+        assert_eq!(rtr["mode"], "realtime", "the bridge's rt-report: {rtr:#}");
+        assert_eq!(rtr["gain_source"]["kind"], "firmware");
+        assert_eq!(pil["mode"], "realtime");
+        let rows = grasp_records::read_trajectory(&out.join(run).join("trajectory.csv")).unwrap();
+        assert_eq!(rows.len(), 300, "{run}");
+        // The late commands, counted on both sides. Every sample the bridge saw superseded
+        // before its answer was late at the plant (the plant publishes the next sample only
+        // after judging the last); every command the plant applied or dropped as stale came
+        // from the bridge, and the bridge sent no more than those, the heartbeat holds and
+        // the one in flight when the run ended.
+        let cycles = n(&plant, "/cycles");
+        let late = n(&plant, "/late_commands");
+        let stale = n(&plant, "/stale_commands");
+        let heartbeats = n(&plant, "/heartbeat_holds");
+        let sent = n(&pil, "/commands_sent");
+        let superseded = n(&pil, "/superseded");
+        assert!(late <= cycles);
+        assert!(
+            superseded <= late,
+            "{run}: {superseded} samples superseded at the bridge, {late} late at the plant"
+        );
+        assert!(
+            (cycles - late) + stale <= sent && sent <= (cycles - late) + stale + heartbeats + 1,
+            "{run}: the bridge sent {sent} commands; the plant applied {} and dropped {stale} \
+             as stale ({heartbeats} heartbeat holds)",
+            cycles - late
+        );
+        // The firmware was warmed up, then answered every frame it was sent, uncorrupted.
+        let warm = n(&pil, "/warm_up_frames");
+        assert_eq!(warm, 200);
+        assert_eq!(
+            n(&pil, "/firmware_answered"),
+            n(&pil, "/sensor_frames") + warm,
+            "{pil:#}"
+        );
+        assert_eq!(n(&pil, "/firmware_errors/total"), 0, "{pil:#}");
+        assert_eq!(n(&pil, "/bridge_errors/total"), 0, "{pil:#}");
+        assert!(n(&pil, "/firmware_stack_bytes") > 0);
+    }
+}
