@@ -12,6 +12,10 @@
 //!     fused multiply-adds in the code
 //! host-ref trace --elf grasp-fw-count.elf --log exec.log
 //!     instructions per controller step from QEMU's one-instruction-per-block exec log
+//! host-ref pil-elf --elf grasp-fw-pil.elf
+//!     the whole PIL image: flash, static RAM, sections, double-precision routines
+//! host-ref trace --elf grasp-fw-pil.elf --log exec.log --prefix pil_
+//!     as above, for the PIL image in a closed-loop run (keys prefixed)
 //! host-ref report --results results.txt --out firmware/REPORT.md
 //!     checks the budgets and writes the report; exit status 1 on any failure
 //! ```
@@ -37,6 +41,10 @@ use std::process::ExitCode;
 const MAX_INSTR_PER_STEP: u64 = 1000;
 const MAX_CONTROLLER_FLASH: u64 = 16 * 1024;
 const MAX_STEP_STACK: u64 = 1024;
+/// Budgets of the whole PIL image (issue 10).
+const MAX_PIL_FLASH: u64 = 32 * 1024;
+const MAX_PIL_RAM: u64 = 4 * 1024;
+const MAX_PIL_STACK: u64 = 2 * 1024;
 /// Start of RAM in `memory.x`: sections at or above it are RAM, below it flash.
 const RAM_ORIGIN: u64 = 0x2000_0000;
 
@@ -63,6 +71,7 @@ fn main() -> ExitCode {
         "compare" => compare(&opts),
         "elf" => elf(&opts),
         "trace" => trace(&opts),
+        "pil-elf" => pil_elf(&opts),
         "report" => report(&opts),
         other => Err(format!("unknown command {other}")),
     };
@@ -573,6 +582,47 @@ fn elf(o: &Opts) -> Res<bool> {
     Ok(all_ok)
 }
 
+/// The whole PIL image: flash, static RAM (`.data` + `.bss` and any other RAM section),
+/// sections, double-precision routines.
+fn pil_elf(o: &Opts) -> Res<bool> {
+    let bytes = load(&o.path("elf")?)?;
+    let f = object::File::parse(&*bytes).map_err(|e| e.to_string())?;
+    let sz = sizes(&f);
+    let secs: Vec<String> = sz
+        .sections
+        .iter()
+        .map(|(n, _, s)| format!("{n}:{s}"))
+        .collect();
+    let mut doubles: Vec<String> = f
+        .symbols()
+        .filter_map(|s| s.name().ok())
+        .filter(|n| is_double_routine(n))
+        .map(str::to_string)
+        .collect();
+    doubles.sort();
+    doubles.dedup();
+    println!("pil_flash={}", sz.flash);
+    println!("pil_ram_static={}", sz.ram);
+    println!("pil_sections={}", secs.join(","));
+    println!("pil_double_routines={}", doubles.len());
+    println!(
+        "pil_double_routine_names={}",
+        if doubles.is_empty() {
+            "-".into()
+        } else {
+            doubles.join(",")
+        }
+    );
+    eprintln!(
+        "pil-elf: flash {} B, static RAM {} B ({}), {} double-precision routines",
+        sz.flash,
+        sz.ram,
+        secs.join(", "),
+        doubles.len()
+    );
+    Ok(doubles.is_empty())
+}
+
 // ---------------------------------------------------------------------------------------------
 // Instruction counts from the QEMU exec trace
 
@@ -689,6 +739,7 @@ fn trace(o: &Opts) -> Res<bool> {
         return Err("no step windows".into());
     }
     let per: Vec<u64> = steps.iter().map(|(c, _)| c - baseline).collect();
+    let p = o.get("prefix").unwrap_or("");
     let n = per.len() as u64;
     let (imax, max) = per
         .iter()
@@ -698,13 +749,13 @@ fn trace(o: &Opts) -> Res<bool> {
         .unwrap_or((0, 0));
     let min = per.iter().copied().min().unwrap_or(0);
     let sum: u64 = per.iter().sum();
-    println!("instr_trace_lines={total}");
-    println!("instr_steps={n}");
-    println!("instr_marker_overhead={baseline}");
-    println!("instr_per_step_max={max}");
-    println!("instr_per_step_max_sample={imax}");
-    println!("instr_per_step_min={min}");
-    println!("instr_per_step_mean={:.1}", sum as f64 / n as f64);
+    println!("{p}instr_trace_lines={total}");
+    println!("{p}instr_steps={n}");
+    println!("{p}instr_marker_overhead={baseline}");
+    println!("{p}instr_per_step_max={max}");
+    println!("{p}instr_per_step_max_sample={imax}");
+    println!("{p}instr_per_step_min={min}");
+    println!("{p}instr_per_step_mean={:.1}", sum as f64 / n as f64);
     let mut prof: Vec<(u64, u64, &str)> = profile
         .iter()
         .zip(calls.iter())
@@ -727,7 +778,7 @@ fn trace(o: &Opts) -> Res<bool> {
     if unknown > 0 {
         items.push(format!("{:.1} (no symbol)", unknown as f64 / n as f64));
     }
-    println!("instr_profile={}", items.join(" | "));
+    println!("{p}instr_profile={}", items.join(" | "));
     eprintln!(
         "trace: {n} steps, instructions per step min {min} mean {:.1} max {max} (sample {imax}), marker overhead {baseline}",
         sum as f64 / n as f64
@@ -854,8 +905,56 @@ fn report(o: &Opts) -> Res<bool> {
         "true".into(),
         yes("data_consistent"),
     ));
+    // The whole PIL image (grasp-fw-pil, paper table), in a closed-loop run.
+    rows.push((
+        "PIL image `grasp-fw-pil` (paper table): flash (`.vector_table` + `.text` + `.rodata` + `.data` image)".into(),
+        format!("{} B ({})", get("pil_flash"), get("pil_sections")),
+        format!("<= {MAX_PIL_FLASH} B (32 KiB)"),
+        budget(num("pil_flash"), MAX_PIL_FLASH),
+    ));
+    rows.push((
+        "PIL image: static RAM (`.data` + `.bss`; the receive queue, the controller, the decoder)"
+            .into(),
+        format!("{} B", get("pil_ram_static")),
+        format!("<= {MAX_PIL_RAM} B (4 KiB)"),
+        budget(num("pil_ram_static"), MAX_PIL_RAM),
+    ));
+    rows.push((
+        "PIL image: stack high-water mark over a closed-loop run (painted at boot, read back by the stats frame)".into(),
+        format!(
+            "{} B ({} samples, lock-step, plant-sim through grasp-bridge)",
+            get("pil_stack_bytes"),
+            get("pil_instr_steps")
+        ),
+        format!("<= {MAX_PIL_STACK} B (2 KiB)"),
+        budget(num("pil_stack_bytes"), MAX_PIL_STACK),
+    ));
+    rows.push((
+        "PIL image: double-precision soft-float routines linked".into(),
+        format!(
+            "{} ({})",
+            get("pil_double_routines"),
+            get("pil_double_routine_names")
+        ),
+        "none".into(),
+        num("pil_double_routines") == Some(0),
+    ));
+    rows.push((
+        "PIL image: executed instructions per `step` inside the closed loop (QEMU trace)".into(),
+        format!(
+            "max {}, mean {}, min {} over {} steps; whole exchange (receive interrupts, COBS, CRC, step, transmit): {} traced instructions in all",
+            get("pil_instr_per_step_max"),
+            get("pil_instr_per_step_mean"),
+            get("pil_instr_per_step_min"),
+            get("pil_instr_steps"),
+            get("pil_instr_trace_lines")
+        ),
+        format!("<= {MAX_INSTR_PER_STEP}"),
+        budget(num("pil_instr_per_step_max"), MAX_INSTR_PER_STEP),
+    ));
 
-    let ok = rows.iter().all(|r| r.3) && yes("fw_exit_ok") && yes("count_exit_ok");
+    let ok =
+        rows.iter().all(|r| r.3) && yes("fw_exit_ok") && yes("count_exit_ok") && yes("pil_run_ok");
     let mut md = String::new();
     let _ = writeln!(md, "# Firmware report: the controller on a Cortex-M4F\n");
     let _ = writeln!(
@@ -903,6 +1002,18 @@ fn report(o: &Opts) -> Res<bool> {
         get("instr_trace_lines"),
         WORDS
     );
+    let _ = writeln!(
+        md,
+        "- **PIL image**: `grasp-fw-pil` built for the paper scenario's table, sizes from its \
+         section headers (`host-ref pil-elf`). A closed-loop lock-step run of {} samples \
+         (QEMU with the same trace flags, UART0 on a Unix socket, `grasp-bridge`, `plant-sim`) \
+         gives the instructions per step between the same markers, and the stack: the image \
+         paints the free stack at boot and reports the deepest word overwritten in its stats \
+         frame, which the bridge asks for at the end of the run (`firmware_stack_bytes` in its \
+         pil-report). The high-water mark covers the whole run: start-up (`Controller::new`) and \
+         every received byte, frame and step, with the receive interrupt on top.\n",
+        get("pil_instr_steps")
+    );
     let _ = writeln!(md, "## Profile by function (instructions per step, self)\n");
     for item in get("instr_profile").split(" | ") {
         let _ = writeln!(md, "- {item}");
@@ -922,7 +1033,7 @@ fn report(o: &Opts) -> Res<bool> {
             if *pass { "ok  " } else { "FAIL" }
         );
     }
-    if !yes("fw_exit_ok") || !yes("count_exit_ok") {
+    if !yes("fw_exit_ok") || !yes("count_exit_ok") || !yes("pil_run_ok") {
         eprintln!("report: FAIL a firmware run did not exit with success");
     }
     eprintln!(
