@@ -141,11 +141,6 @@ pub struct Bridge {
     cfg: Config,
     phase: Phase,
     pending: Option<Pending>,
-    /// Real time: the newest sample that arrived while `pending` was with the firmware. One
-    /// frame is in flight at a time (frames sent behind it would queue in the firmware and
-    /// every answer would come later than the one before); this one goes out when the link
-    /// is free ([`Bridge::send_queued`]).
-    queued: Option<SensorSample>,
     last: Option<CommandSample>,
     connections: u64,
     /// The counters.
@@ -192,7 +187,6 @@ impl Bridge {
             cfg,
             phase: Phase::Disconnected,
             pending: None,
-            queued: None,
             last: None,
             connections: 0,
             counters: Counters::default(),
@@ -209,7 +203,7 @@ impl Bridge {
 
     /// True when a sample waits for its answer.
     pub fn waiting(&self) -> bool {
-        self.pending.is_some() || self.queued.is_some()
+        self.pending.is_some()
     }
 
     /// The serial link to QEMU is up (the firmware boots and says `Hello`).
@@ -234,17 +228,18 @@ impl Bridge {
     pub fn on_sensor(&mut self, sample: SensorSample, now_ns: u64) -> Option<Out> {
         match self.pending {
             Some(p) if p.sent_ns.is_some() && self.phase == Phase::Ready => {
-                // The newest unanswered sample (the queued one, else the one in flight) has
-                // missed its period.
+                // Real time: the sample in flight missed its period. One frame is in flight
+                // at a time, and a sample that arrives meanwhile is dropped, not sent behind
+                // it: frames sent behind would queue in the firmware, and a sample held back
+                // until the link is free would start its exchange late, so every answer after
+                // one late answer would be late too. The next sample starts on a free link.
                 self.counters.superseded += 1;
-                self.queued = Some(sample);
                 None
             }
             _ => {
                 if self.pending.is_some() {
                     self.counters.superseded += 1;
                 }
-                self.queued = None;
                 self.pending = Some(Pending {
                     sample,
                     sent_ns: None,
@@ -252,20 +247,6 @@ impl Bridge {
                 self.send_pending(now_ns)
             }
         }
-    }
-
-    /// Real time: once nothing is in flight, the sample that arrived meanwhile goes to the
-    /// firmware. Call after every input.
-    pub fn send_queued(&mut self, now_ns: u64) -> Option<Out> {
-        if self.pending.is_some() {
-            return None;
-        }
-        let sample = self.queued.take()?;
-        self.pending = Some(Pending {
-            sample,
-            sent_ns: None,
-        });
-        self.send_pending(now_ns)
     }
 
     fn send_pending(&mut self, now_ns: u64) -> Option<Out> {
@@ -509,30 +490,29 @@ mod tests {
     }
 
     #[test]
-    fn in_real_time_one_frame_is_in_flight_and_the_newest_sample_goes_next() {
+    fn in_real_time_one_frame_is_in_flight_and_samples_meanwhile_are_dropped() {
         let mut sut = ready();
         assert!(sut.on_sensor(sample(1), 0).is_some());
-        // Two samples arrive before the answer to 1: neither is sent yet, 3 replaces 2.
+        // Two samples arrive before the answer to 1: neither is sent.
         assert_eq!(sut.on_sensor(sample(2), 1_000), None);
         assert_eq!(sut.on_sensor(sample(3), 2_000), None);
-        assert_eq!(sut.send_queued(2_100), None);
         assert!(sut.waiting());
-        // The late answer to 1 still goes to the plant (which judges it); then 3 is sent.
+        // The late answer to 1 still goes to the plant (which judges it late).
         let Some(Out::ToPlant(c)) = sut.on_frame(Ok(answer(1, 1.0)), 2_500) else {
             panic!()
         };
         assert_eq!(c.seq, 1);
-        let out = sut.send_queued(2_500);
+        assert!(!sut.waiting());
+        // The next sample goes out at once, on a free link.
+        let out = sut.on_sensor(sample(4), 3_000);
         assert!(
-            matches!(out, Some(Out::ToFirmware(Frame::Sensor(s))) if s.seq == 3),
+            matches!(out, Some(Out::ToFirmware(Frame::Sensor(s))) if s.seq == 4),
             "{out:?}"
         );
-        assert_eq!(sut.send_queued(2_600), None);
-        let Some(Out::ToPlant(c)) = sut.on_frame(Ok(answer(3, 3.0)), 2_900) else {
+        let Some(Out::ToPlant(c)) = sut.on_frame(Ok(answer(4, 4.0)), 3_400) else {
             panic!()
         };
-        assert_eq!(c.seq, 3);
-        assert!(!sut.waiting());
+        assert_eq!(c.seq, 4);
         let k = sut.counters;
         assert_eq!(
             (k.superseded, k.sensor_frames, k.answers, k.stale_answers),

@@ -535,7 +535,6 @@ fn main() -> ExitCode {
             }
         }
         outs.extend(bridge.on_tick(rt::monotonic_ns()));
-        outs.extend(bridge.send_queued(rt::monotonic_ns()));
         for o in outs {
             match o {
                 Out::ToFirmware(f) => {

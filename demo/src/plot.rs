@@ -221,6 +221,92 @@ pub fn write_figures_with_font(
     Ok(written)
 }
 
+/// Writes one figure, `STEM.png` and `STEM.svg` in `dir`, with two runs of the same scenario
+/// drawn over each other: positions, friction angles and k, run `a` solid, run `b` dashed
+/// (e.g. the host f64 controller and the firmware's f32 one). Returns the two paths.
+///
+/// # Errors
+/// As [`write_figures`].
+pub fn write_comparison(
+    dir: &Path,
+    stem: &'static str,
+    a: (&[TrajectoryRow], &str),
+    b: (&[TrajectoryRow], &str),
+    title: &str,
+) -> Result<Vec<PathBuf>, PlotError> {
+    use_font_file(&font_path())?;
+    if a.0.is_empty() || b.0.is_empty() {
+        return Err(PlotError::EmptyTrajectory);
+    }
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::CreateDir {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut pos = panel("object position", "position [m], angle [rad]");
+    let mut ang = panel("friction angles", "angle [deg]");
+    let mut k = panel("internal-force scalar", "k [N]");
+    for ((rows, who), pattern) in [(a, Pattern::Solid), (b, Pattern::Dashed)] {
+        for (j, name, color) in [(0, "x", BLUE), (2, "y", ORANGE), (4, "φ", GREEN_)] {
+            pos.series.push(series(
+                rows,
+                &format!("{name}, {who}"),
+                color,
+                pattern,
+                |r| r.state()[j],
+            ));
+        }
+        ang.series
+            .push(series(rows, &format!("θ1, {who}"), RED_, pattern, |r| {
+                r.theta1_deg
+            }));
+        ang.series
+            .push(series(rows, &format!("θ2, {who}"), PURPLE, pattern, |r| {
+                r.theta2_deg
+            }));
+        k.series
+            .push(series(rows, &format!("k, {who}"), BROWN, pattern, |r| {
+                r.k_n
+            }));
+    }
+    for p in [&mut pos, &mut ang, &mut k] {
+        p.headroom = 0.6;
+        thin_dashes(p);
+    }
+    let fig = Figure {
+        stem,
+        title: title.to_owned(),
+        panels: vec![pos, ang, k],
+    };
+    let x_range = time_range(a.0, b.0);
+    let size = (FIGURE_SIZE.0, FIGURE_SIZE.1 * 3 / 2);
+    let png = dir.join(format!("{stem}.png"));
+    {
+        let root = BitMapBackend::new(&png, size).into_drawing_area();
+        draw_figure(&root, &fig, &x_range).map_err(|e| PlotError::Draw {
+            path: png.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let svg = dir.join(format!("{stem}.svg"));
+    {
+        let root = SVGBackend::new(&svg, size).into_drawing_area();
+        draw_figure(&root, &fig, &x_range).map_err(|e| PlotError::Draw {
+            path: svg.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    Ok(vec![png, svg])
+}
+
+/// The dashed series of a comparison panel drawn thinner, so the solid one shows under it.
+fn thin_dashes(p: &mut Panel) {
+    for s in &mut p.series {
+        if s.pattern == Pattern::Dashed {
+            s.width = 1;
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Figure descriptions: plain data, drawn by one generic routine for both backends.
 
