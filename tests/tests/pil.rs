@@ -466,4 +466,37 @@ fn realtime_mcu_demo_runs_at_the_scenario_rate_and_counts_its_late_commands() {
         assert_eq!(n(&pil, "/bridge_errors/total"), 0, "{pil:#}");
         assert!(n(&pil, "/firmware_stack_bytes") > 0);
     }
+    // The README's comparison tool reads these folders: the same run on both sides gives a
+    // zero difference in the table, and the figure is written.
+    let figs = dir.0.join("figs");
+    let o = Command::new(bin("grasp-pil-compare"))
+        .arg("--host")
+        .arg(&out)
+        .arg("--mcu")
+        .arg(&out)
+        .arg("--figure-dir")
+        .arg(&figs)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "grasp-pil-compare: {}",
+        describe(o.status, &o)
+    );
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.contains("| largest friction angle |") && table.contains("| 0.0e0 deg |"),
+        "{table}"
+    );
+    for ext in ["png", "svg"] {
+        let f = figs.join(format!("pil_host_vs_mcu.{ext}"));
+        assert!(
+            std::fs::metadata(&f)
+                .map(|m| m.len() > 1000)
+                .unwrap_or(false),
+            "{}",
+            f.display()
+        );
+    }
 }
