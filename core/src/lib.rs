@@ -49,6 +49,7 @@
 #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
 mod arm_fpu;
 pub mod controller;
+pub mod forces;
 pub mod friction;
 pub mod gains;
 pub mod grasp;
