@@ -274,12 +274,12 @@ impl<S: Real> Tol<S> {
         if is_double::<S>() {
             Self {
                 pivot: S::c(1e-11),
-                feasible: S::c(1e-9),
+                feasible: S::c(1e-11),
             }
         } else {
             Self {
                 pivot: S::c(1e-6),
-                feasible: S::c(1e-4),
+                feasible: S::c(1e-5),
             }
         }
     }
