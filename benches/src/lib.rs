@@ -10,12 +10,15 @@
 //!   binary, a raw iceoryx2 ping-pong (the floor), a Unix domain socket and UDP on loopback;
 //! * loop timing (binary `loop-timing`): wake-up lateness and deadline misses of `plant-sim
 //!   --mode realtime` against `rt-loop` at 1 kHz and 10 kHz, next to `cyclictest`;
+//! * k-finger force distribution (binary `forces-bench`): `grasp_core::forces` against Clarabel on
+//!   the same random grasps ([`forces_ref`]), per k, with the median and percentiles of each;
 //! * the report (binary `bench-report`): `report.json`, `BENCHMARKS.md` and the latency plot.
 //!
 //! `scripts/bench` runs all of it.
 
 pub mod baselines;
 pub mod error;
+pub mod forces_ref;
 pub mod machine;
 pub mod paths;
 pub mod plot;

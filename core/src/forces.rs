@@ -31,7 +31,7 @@
 //! `(max_normal, 0)` and the two rays `(0, +-1)`, again four columns per finger.
 //!
 //! The programs are solved by a dense two-phase simplex with Bland's rule (which cannot cycle)
-//! on a tableau of at most 9 rows by 34 columns, on the stack (2.9 KB in `f64`, 1.5 KB in `f32`).
+//! on a tableau of at most 9 rows by 33 columns, on the stack (2.4 KB in `f64`, 1.2 KB in `f32`).
 //! Forces and lengths are scaled first (by `max_normal` and by the largest `|r_i|`) so that the
 //! tolerances below are relative to the force limit.
 //!
@@ -50,13 +50,16 @@
 //!
 //! ## Bounded work
 //!
-//! Each linear program takes at most [`MAX_PIVOTS_PER_LP`] pivots (counted over both phases);
-//! a program that reaches the cap ends the call with [`ForceError::PivotLimit`] (not seen on
-//! the random grasps of the tests, whose largest counts they print). A min-max call solves at
-//! most `2 + 40` programs in `f64` (`2 + 20` in `f32`), a least-force call at most 2. Each
-//! pivot costs at most `(3 + K + 1) x 34` multiply-adds. So the worst case of one call is
-//! `42 x 64` pivots in `f64` (`22 x 64` in `f32`); typical counts are far lower
-//! ([`Distribution::iterations`] reports them).
+//! Each linear program takes at most [`MAX_PIVOTS_PER_LP`] = 256 pivots (counted over both
+//! phases); a program that reaches the cap ends the call with [`ForceError::PivotLimit`]. Bland's
+//! rule terminates without the cap; the cap is what makes the work bounded, set well above what
+//! is seen: over 100,000 random grasps per k (the distribution of `benches::forces_ref`) the
+//! largest program took 14, 26, 38, 55 and 71 pivots for k = 2, 3, 4, 5, 6. A min-max call
+//! solves at most `2 + 40` programs in `f64` (`2 + 20` in `f32`), a least-force call at most 2.
+//! Each pivot costs at most `(3 + K + 1) x (5 K + 3)` multiply-adds (at most 10 x 33). So the
+//! worst case of one call is `42 x 256` pivots in `f64` (`22 x 256` in `f32`); typical counts
+//! are far lower: 210 to 270 pivots in all for a min-max call on average, 2,300 at most
+//! //! ([`Distribution::iterations`] reports them).
 //!
 //! ```
 //! use grasp_core::forces::{distribute, Contact, NormalBounds, Objective, Verdict};
@@ -81,7 +84,7 @@ use crate::real::{dot, max, min, norm, perp, Real};
 pub const MAX_FINGERS: usize = 6;
 
 /// The largest number of pivots of one linear program (both phases together).
-pub const MAX_PIVOTS_PER_LP: u32 = 64;
+pub const MAX_PIVOTS_PER_LP: u32 = 256;
 
 /// Rows of the largest program: 3 equilibrium rows and one convexity row per finger.
 const MAX_ROWS: usize = 3 + MAX_FINGERS;
@@ -327,17 +330,21 @@ struct Tableau<S> {
     b: [S; MAX_ROWS],
     basis: [usize; MAX_ROWS],
     m: usize,
+    /// Columns in use: the weights and the artificials, `4 K + m`.
+    n: usize,
     pivots: u32,
 }
 
 impl<S: Real> Tableau<S> {
     fn pivot(&mut self, r: usize, c: usize, cost: &mut [S; MAX_COLS], z: &mut S) {
-        let m = self.m;
-        let (Some(prow), Some(&pb)) = (self.a.get(r).copied(), self.b.get(r)) else {
+        let (m, n) = (self.m, self.n);
+        let (Some(mut prow), Some(&pb)) = (self.a.get(r).copied(), self.b.get(r)) else {
             return;
         };
         let Some(&piv) = prow.get(c) else { return };
-        let prow = prow.map(|v| v / piv);
+        for v in prow.iter_mut().take(n) {
+            *v /= piv;
+        }
         let pb = pb / piv;
         for (i, (row, bi)) in self.a.iter_mut().zip(self.b.iter_mut()).take(m).enumerate() {
             if i == r {
@@ -347,7 +354,7 @@ impl<S: Real> Tableau<S> {
             }
             let f = row.get(c).copied().unwrap_or_else(S::zero);
             if f != S::zero() {
-                for (x, p) in row.iter_mut().zip(prow.iter()) {
+                for (x, p) in row.iter_mut().zip(prow.iter()).take(n) {
                     *x -= f * *p;
                 }
                 *bi -= f * pb;
@@ -359,7 +366,7 @@ impl<S: Real> Tableau<S> {
         }
         let f = cost.get(c).copied().unwrap_or_else(S::zero);
         if f != S::zero() {
-            for (x, p) in cost.iter_mut().zip(prow.iter()) {
+            for (x, p) in cost.iter_mut().zip(prow.iter()).take(n) {
                 *x -= f * *p;
             }
             *z -= f * pb;
@@ -511,6 +518,7 @@ impl<S: Real, const K: usize> Problem<S, K> {
             b: [zero; MAX_ROWS],
             basis: [0; MAX_ROWS],
             m,
+            n: nw + m,
             pivots: 0,
         };
         let cols = self.columns(set);
@@ -636,14 +644,15 @@ impl<S: Real, const K: usize> Problem<S, K> {
     }
 
     /// The largest friction angle of a point; fingers without force do not count, a finger
-    /// with a tangential force only counts 90 degrees.
+    /// with a tangential force only counts 90 degrees. On a point of a cone program every
+    /// finger has `|q| <= s p` by construction (non-negative weights of the corners), so its
+    /// angle is at most `atan(s)`, and `p = 0` there means no force at all.
     fn theta_max(&self, pt: &Point<S, K>) -> S {
-        let tiny = self.tol.feasible;
         let mut theta = S::zero();
         for [p, q] in pt.pq {
-            let a = if p > tiny {
+            let a = if p > S::zero() {
                 q.abs().atan2_native(p)
-            } else if q.abs() > tiny {
+            } else if q != S::zero() {
                 S::frac_pi_2()
             } else {
                 S::zero()

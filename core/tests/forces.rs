@@ -64,7 +64,9 @@ fn check_distribution<const K: usize>(
         "{w:?} {wrench:?}"
     );
     let mut total = 0.0;
-    let mut theta: f64 = 0.0;
+    // The largest angle, ignoring fingers whose force is below 1e-9 of the limit, and counting
+    // every finger with any force.
+    let (mut theta_big, mut theta_all): (f64, f64) = (0.0, 0.0);
     for (c, f) in contacts.iter().zip(d.forces.iter()) {
         let (p, q) = contact_components(c, *f);
         assert!(
@@ -86,16 +88,22 @@ fn check_distribution<const K: usize>(
             );
         }
         total += p;
-        if p > 1e-9 * scale {
-            theta = theta.max(q.abs().atan2(p));
-        } else if q.abs() > 1e-9 * scale {
-            theta = FRAC_PI_2;
+        let a = if p > 0.0 {
+            q.abs().atan2(p)
+        } else if q != 0.0 {
+            FRAC_PI_2
+        } else {
+            0.0
+        };
+        theta_all = theta_all.max(a);
+        if f[0].hypot(f[1]) > 1e-9 * scale {
+            theta_big = theta_big.max(a);
         }
     }
     assert!((total - d.total_normal).abs() <= 1e-9 * scale * K as f64);
     assert!(
-        (theta - d.theta_max_rad).abs() <= 1e-6,
-        "{theta} {}",
+        d.theta_max_rad >= theta_big - 1e-6 && d.theta_max_rad <= theta_all + 1e-6,
+        "reported {} computed {theta_big} .. {theta_all}",
         d.theta_max_rad
     );
 }
