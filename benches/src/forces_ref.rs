@@ -207,6 +207,42 @@ pub fn clarabel_violation<const K: usize>(
     }
 }
 
+/// The least normal-bound violation: the least `v >= 0` such that forces in equilibrium have
+/// `min_normal - v <= p_i <= max_normal + v` (tangential components free), N, by Clarabel.
+/// Zero exactly when some forces within the bounds balance the wrench; like
+/// [`clarabel_violation`] always well posed (whenever the contacts span all wrenches), where
+/// the plain feasibility program can leave Clarabel without a verdict (parallel normals).
+pub fn clarabel_bounds_violation<const K: usize>(
+    contacts: &[Contact<f64>; K],
+    wrench: [f64; 3],
+    bounds: &NormalBounds<f64>,
+) -> Result<Option<f64>, BenchError> {
+    let n = 2 * K + 1;
+    let ineq = 2 * K + 1;
+    let rows = 3 + ineq;
+    let mut dense = vec![vec![0.0; rows]; n];
+    let mut b = vec![0.0; rows];
+    b[..3].copy_from_slice(&wrench);
+    for (i, c) in contacts.iter().enumerate() {
+        let nn = c.n;
+        let t = [-nn[1], nn[0]];
+        let cross = |v: [f64; 2]| c.r[0] * v[1] - c.r[1] * v[0];
+        dense[i][..3].copy_from_slice(&[nn[0], nn[1], cross(nn)]);
+        dense[K + i][..3].copy_from_slice(&[t[0], t[1], cross(t)]);
+        // -p - v <= -lo, p - v <= hi.
+        dense[i][3 + 2 * i] = -1.0;
+        dense[2 * K][3 + 2 * i] = -1.0;
+        b[3 + 2 * i] = -bounds.min_normal;
+        dense[i][3 + 2 * i + 1] = 1.0;
+        dense[2 * K][3 + 2 * i + 1] = -1.0;
+        b[3 + 2 * i + 1] = bounds.max_normal;
+    }
+    dense[2 * K][rows - 1] = -1.0;
+    let mut q = vec![0.0; n];
+    q[2 * K] = 1.0;
+    Ok(solve_dense(&dense, &b, &q, ineq, true)?.map(|x| x[2 * K]))
+}
+
 /// Solves `min q.x` subject to rows 0..3 of `A x = b` and the rest `A x <= b` (dense columns);
 /// `None` when Clarabel certifies infeasibility.
 fn solve_dense(
@@ -236,29 +272,39 @@ fn solve_dense(
         SupportedConeT::ZeroConeT(3),
         SupportedConeT::NonnegativeConeT(ineq),
     ];
-    let mut builder = DefaultSettingsBuilder::default();
-    builder.verbose(false);
-    if tight {
-        builder
-            .tol_gap_abs(1e-12)
-            .tol_gap_rel(1e-12)
-            .tol_feas(1e-12)
-            .max_iter(400);
+    // Tight tolerances first when asked; Clarabel's defaults when those make no progress.
+    let mut last = SolverStatus::Unsolved;
+    for tight in [tight, false] {
+        let mut builder = DefaultSettingsBuilder::default();
+        builder.verbose(false);
+        if tight {
+            builder
+                .tol_gap_abs(1e-12)
+                .tol_gap_rel(1e-12)
+                .tol_feas(1e-12)
+                .max_iter(400);
+        }
+        let settings = builder
+            .build()
+            .map_err(|e| BenchError::Config(format!("clarabel settings: {e:?}")))?;
+        let mut solver = DefaultSolver::new(&p, q, &a, b, &cones, settings)
+            .map_err(|e| BenchError::Config(format!("clarabel setup: {e:?}")))?;
+        solver.solve();
+        let s = &solver.solution;
+        match s.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => return Ok(Some(s.x.clone())),
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                return Ok(None)
+            }
+            other => last = other,
+        }
+        if !tight {
+            break;
+        }
     }
-    let settings = builder
-        .build()
-        .map_err(|e| BenchError::Config(format!("clarabel settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, q, &a, b, &cones, settings)
-        .map_err(|e| BenchError::Config(format!("clarabel setup: {e:?}")))?;
-    solver.solve();
-    let s = &solver.solution;
-    match s.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(Some(s.x.clone())),
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(None),
-        other => Err(BenchError::Config(format!(
-            "clarabel gave no verdict: {other:?}"
-        ))),
-    }
+    Err(BenchError::Config(format!(
+        "clarabel gave no verdict: {last:?}"
+    )))
 }
 
 /// The min-max by the core's method on Clarabel programs: the strip, then bisection on the

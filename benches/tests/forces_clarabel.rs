@@ -4,7 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use benches::forces_ref::{
-    clarabel_least_force, clarabel_lp, clarabel_violation, random_problem, ForceProblem, RefLp,
+    clarabel_bounds_violation, clarabel_least_force, clarabel_violation, random_problem,
+    ForceProblem, RefLp,
 };
 use grasp_core::forces::{
     contact_components, distribute, wrench_of, Infeasibility, Objective, Verdict,
@@ -30,8 +31,13 @@ fn check<const K: usize>(p: &ForceProblem<K>, tally: &mut Tally) -> Result<(), S
     let v = distribute(&p.contacts, p.wrench, &p.objective, &p.bounds)
         .map_err(|e| format!("core refused: {e}"))?;
     let hi = p.bounds.max_normal;
-    let strip =
-        || clarabel_lp(&p.contacts, p.wrench, &p.bounds, None, false).map_err(|e| e.to_string());
+    // Whether some forces within the bounds balance the wrench, by Clarabel.
+    let strip = || -> Result<bool, String> {
+        let v = clarabel_bounds_violation(&p.contacts, p.wrench, &p.bounds)
+            .map_err(|e| format!("bounds violation: {e}"))?
+            .ok_or_else(|| "clarabel: no forces balance the wrench at all".to_string())?;
+        Ok(v <= 1e-9 * hi)
+    };
     match v {
         Verdict::Optimal(d) => {
             tally.optimal += 1;
@@ -50,7 +56,7 @@ fn check<const K: usize>(p: &ForceProblem<K>, tally: &mut Tally) -> Result<(), S
             }
             match p.objective {
                 Objective::LeastForce { .. } => {
-                    match clarabel_least_force(p).map_err(|e| e.to_string())? {
+                    match clarabel_least_force(p).map_err(|e| format!("least force: {e}"))? {
                         RefLp::Feasible { objective, .. } => {
                             let tol = REL * (objective.abs() + 1e-3 * hi);
                             if (d.total_normal - objective).abs() > tol {
@@ -70,7 +76,7 @@ fn check<const K: usize>(p: &ForceProblem<K>, tally: &mut Tally) -> Result<(), S
                     let delta = REL * theta.max(1e-2);
                     let viol = |a: f64| {
                         clarabel_violation(&p.contacts, p.wrench, &p.bounds, a.tan())
-                            .map_err(|e| e.to_string())?
+                            .map_err(|e| format!("violation at {a} rad: {e}"))?
                             .ok_or_else(|| "clarabel: strip infeasible".to_string())
                     };
                     // (Above, never past halfway to 90 degrees.)
@@ -92,15 +98,15 @@ fn check<const K: usize>(p: &ForceProblem<K>, tally: &mut Tally) -> Result<(), S
         }
         Verdict::Infeasible(why) => {
             let expected = match strip()? {
-                RefLp::Infeasible => Infeasibility::Bounds,
-                RefLp::Feasible { .. } => {
+                false => Infeasibility::Bounds,
+                true => {
                     let cone = match p.objective {
                         Objective::LeastForce { mu, margin_rad } => (mu.atan() - margin_rad).tan(),
                         // Any cone narrower than 90 degrees: try 89.9 degrees.
                         Objective::MinMax => (std::f64::consts::FRAC_PI_2 - 1e-3).tan(),
                     };
                     let v = clarabel_violation(&p.contacts, p.wrench, &p.bounds, cone)
-                        .map_err(|e| e.to_string())?
+                        .map_err(|e| format!("violation (core {why:?}): {e}"))?
                         .ok_or_else(|| "clarabel: strip infeasible".to_string())?;
                     if v > 1e-9 * hi {
                         Infeasibility::Cones
