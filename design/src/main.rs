@@ -14,6 +14,7 @@ USAGE:
   grasp-design lqr                     one LQR problem, JSON on stdin
   grasp-design grip                    grip policies (internal force k), JSON lines on stdin
   grasp-design minmax                  friction-angle min-max problems, JSON lines on stdin
+  grasp-design forces                  k-finger force distribution (2 to 6 contacts), JSON lines
   grasp-design gains SCENARIO [--out FILE | --rust]
                                        the gain of a scenario file: JSON, a gains file, or
                                        the table grasp-core compiles in
@@ -44,6 +45,21 @@ grip
           {\"k\":..,\"theta1_deg\":..,\"theta2_deg\":..,\"source\":\"..\",\"status\":\"..\",\"force_limited\":..}
           source: zero, crossing, limit, no_root, least_squeeze, best_effort, infeasible;
           status: held, slip_risk, pulling (against the cone atan(mu), without the margin).
+          A bad line gets {\"error\":\"...\"} naming the field, and the rest is still processed.
+
+forces
+  stdin, one problem a line:
+          {\"contacts\":[{\"r\":[x,y],\"n\":[nx,ny]},..],\"wrench\":[fx,fy,tau],
+           \"objective\":\"min-max\"|\"least-force\",\"mu\":..,\"margin_deg\":..,
+           \"min_normal_n\":..,\"max_normal_n\":..}
+          2 to 6 contacts (object frame, inward unit normals), the wrench the fingertip forces
+          produce on the object (sum f = [fx, fy], sum r x f = tau); mu and margin_deg only and
+          always for least-force; min_normal_n defaults to 0.
+          min-max: least largest friction angle; least-force: least total normal force with
+          every force inside the cone atan(mu) - margin; both with min_normal_n <= n.f <= max_normal_n.
+  stdout, one answer a line:
+          {\"status\":\"optimal\",\"forces\":[[fx,fy],..],\"theta_max_deg\":..,\"total_normal_n\":..,\"iterations\":..}
+          {\"status\":\"infeasible\",\"reason\":\"bounds\"|\"cones\",\"forces\":null,\"theta_max_deg\":null,\"total_normal_n\":null}
           A bad line gets {\"error\":\"...\"} naming the field, and the rest is still processed.
 
 gains SCENARIO
@@ -79,6 +95,11 @@ fn main() -> ExitCode {
             &mut io::stderr(),
         ),
         Some("minmax") => cli_minmax::run(
+            &mut io::stdin().lock(),
+            &mut io::stdout(),
+            &mut io::stderr(),
+        ),
+        Some("forces") => grasp_design::cli_forces::run(
             &mut io::stdin().lock(),
             &mut io::stdout(),
             &mut io::stderr(),

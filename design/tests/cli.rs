@@ -462,3 +462,56 @@ fn grip_least_squeeze_against_a_brute_force() {
         assert!(seen.get(kind).is_some_and(|n| *n >= 20), "{kind}: {seen:?}");
     }
 }
+
+#[test]
+fn forces_contract_line_by_line() {
+    // Three fingers at 120 degrees on a disc, 1 N up; a bad line; a load above three times the
+    // force limit on parallel normals; six fingers by min-max.
+    let ring = |k: usize| {
+        (0..k)
+            .map(|i| {
+                let a = i as f64 * 2.0 * std::f64::consts::PI / k as f64;
+                format!(
+                    r#"{{"r":[{},{}],"n":[{},{}]}}"#,
+                    0.05 * a.cos(),
+                    0.05 * a.sin(),
+                    -a.cos(),
+                    -a.sin()
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let input = format!(
+        "{}\n{}\n{}\n{}\n",
+        format_args!(
+            r#"{{"contacts":[{}],"wrench":[0,1,0],"objective":"least-force","mu":0.5,"margin_deg":2,"max_normal_n":10}}"#,
+            ring(3)
+        ),
+        r#"{"contacts":[],"wrench":[0,1,0],"objective":"min-max","max_normal_n":10}"#,
+        r#"{"contacts":[{"r":[-0.05,0],"n":[0,1]},{"r":[0,0],"n":[0,1]},{"r":[0.05,0],"n":[0,1]}],"wrench":[0,3.3,0],"objective":"min-max","max_normal_n":1}"#,
+        format_args!(
+            r#"{{"contacts":[{}],"wrench":[0.3,-0.2,0.01],"objective":"min-max","min_normal_n":0.5,"max_normal_n":10}}"#,
+            ring(6)
+        ),
+    );
+    let out = run(&["forces"], &input);
+    assert!(out.status.success());
+    let lines = json_lines(&out);
+    assert_eq!(lines.len(), 4);
+    assert_eq!(lines[0]["status"], "optimal", "{}", lines[0]);
+    let forces = lines[0]["forces"].as_array().unwrap();
+    assert_eq!(forces.len(), 3);
+    let fy: f64 = forces.iter().map(|f| f[1].as_f64().unwrap()).sum();
+    assert!((fy - 1.0).abs() < 1e-9);
+    assert!(lines[0]["theta_max_deg"].as_f64().unwrap() <= 0.5f64.atan().to_degrees() - 2.0 + 1e-7);
+    assert!(lines[1]["error"]
+        .as_str()
+        .unwrap()
+        .starts_with("contacts: 0 contacts"));
+    assert_eq!(lines[2]["status"], "infeasible");
+    assert_eq!(lines[2]["reason"], "bounds");
+    assert!(lines[2]["forces"].is_null());
+    assert_eq!(lines[3]["status"], "optimal", "{}", lines[3]);
+    assert_eq!(lines[3]["forces"].as_array().unwrap().len(), 6);
+}
