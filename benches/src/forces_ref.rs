@@ -172,6 +172,18 @@ pub fn clarabel_violation<const K: usize>(
     bounds: &NormalBounds<f64>,
     s: f64,
 ) -> Result<Option<f64>, BenchError> {
+    violation(contacts, wrench, bounds, s, true)
+}
+
+/// [`clarabel_violation`] with Clarabel's tolerances tightened to 1e-12 (`tight`) or its
+/// defaults (1e-8).
+fn violation<const K: usize>(
+    contacts: &[Contact<f64>; K],
+    wrench: [f64; 3],
+    bounds: &NormalBounds<f64>,
+    s: f64,
+    tight: bool,
+) -> Result<Option<f64>, BenchError> {
     let n = 2 * K + 1;
     let ineq = 4 * K + 1;
     let rows = 3 + ineq;
@@ -201,7 +213,7 @@ pub fn clarabel_violation<const K: usize>(
     dense[2 * K][rows - 1] = -1.0;
     let mut q = vec![0.0; n];
     q[2 * K] = 1.0;
-    match solve_dense(&dense, &b, &q, ineq, true)? {
+    match solve_dense(&dense, &b, &q, ineq, tight)? {
         Some(x) => Ok(Some(x[2 * K])),
         None => Ok(None),
     }
@@ -307,21 +319,26 @@ fn solve_dense(
     )))
 }
 
-/// The min-max by the core's method on Clarabel programs: the strip, then bisection on the
-/// angle over `[0, pi/2]` for `steps` steps. `None` when the strip program is infeasible.
+/// The min-max by the core's method on Clarabel programs: the bounds first
+/// ([`clarabel_bounds_violation`]), then bisection on the angle over `[0, pi/2]` for `steps`
+/// steps, an angle counting as feasible when its least cone violation ([`clarabel_violation`])
+/// is at most `1e-9 max_normal`, with Clarabel's default tolerances. `None` when no forces
+/// within the bounds balance the wrench.
 pub fn clarabel_minmax<const K: usize>(
     p: &ForceProblem<K>,
     steps: u32,
 ) -> Result<Option<f64>, BenchError> {
-    if clarabel_lp(&p.contacts, p.wrench, &p.bounds, None, false)? == RefLp::Infeasible {
-        return Ok(None);
+    let tol = 1e-9 * p.bounds.max_normal;
+    match clarabel_bounds_violation(&p.contacts, p.wrench, &p.bounds)? {
+        Some(v) if v <= tol => {}
+        _ => return Ok(None),
     }
     let (mut lo, mut hi) = (0.0f64, std::f64::consts::FRAC_PI_2);
     for _ in 0..steps {
         let mid = 0.5 * (lo + hi);
-        match clarabel_lp(&p.contacts, p.wrench, &p.bounds, Some(mid.tan()), false)? {
-            RefLp::Feasible { .. } => hi = mid,
-            RefLp::Infeasible => lo = mid,
+        match violation(&p.contacts, p.wrench, &p.bounds, mid.tan(), false)? {
+            Some(v) if v <= tol => hi = mid,
+            _ => lo = mid,
         }
     }
     Ok(Some(hi))
