@@ -1,6 +1,7 @@
 //! # grasp-core
 //!
-//! The controller core of a two-finger planar grasp, after "Optimal Control of Planar Grasping".
+//! The controller core of a planar grasp, after "Optimal Control of Planar Grasping": the paper's
+//! two-finger controller, and the force distribution over k = 2..=6 fingers ([`forces`]).
 //! `no_std`, allocation-free and panic-free on fixed-size arrays; generic over `f32` (Cortex-M4F)
 //! and `f64` (host).
 //!
@@ -12,6 +13,12 @@
 //! 4. [`minmax`]: the exact two-finger min-max of the friction angles over the internal force k.
 //! 5. [`policy`]: grip policies that choose k (paper rule, exact min-max, least squeeze).
 //! 6. [`controller`]: U = U_ff - K (X - X_target), equilibrating part, internal force, command.
+//!
+//! Beyond two fingers, [`forces`] distributes a wrench over k = 2..=6 contacts within bounds on
+//! each normal force, by min-max friction angle (bisection on the angle over a small linear
+//! program, tolerance stated) or by least total normal force inside friction cones with a
+//! margin (one linear program); a dense two-phase simplex with Bland's rule and a hard pivot cap,
+//! on a stack tableau of at most 9 x 33. For k = 2 its min-max agrees with [`minmax`].
 //!
 //! Gains come precomputed from the host ([`gains`]): nothing here solves a Riccati equation.
 //!
