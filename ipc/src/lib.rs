@@ -9,7 +9,7 @@ pub mod messages;
 
 pub use link::{
     cleanup_dead_nodes, quiet_transport_logs, unique_run_id, ControllerLink, LinkError, PlantLink,
-    TransportError, WaitMode, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
+    Topology, TransportError, WaitMode, TOPOLOGY_ENV, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
     SPIN_CHECK_EVERY,
 };
 pub use messages::{

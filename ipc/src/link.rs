@@ -17,6 +17,10 @@
 //!
 //! Each service admits one writer port, one reader port and two nodes, so a third process
 //! that tries to join a running pair fails at `open()` instead of silently stealing samples.
+//! With the peer on another host behind an iceoryx2 link tunnel (`GRASP_IPC_TOPOLOGY=tunnel`,
+//! [`Topology::Tunnel`]), the tunnel holds a writer and a reader of its own on every service,
+//! and the services admit two of each (the local process and the tunnel): to the local process
+//! the tunnel's ports are the peer.
 //!
 //! # Buffers and history
 //!
@@ -140,12 +144,77 @@ pub const PEER_DEAD_EVENT: EventId = EventId::new(3);
 /// Largest event id used on the event services.
 pub const EVENT_ID_MAX: usize = 3;
 
-/// Writer ports (publishers, notifiers) admitted on every service.
+/// Writer ports (publishers, notifiers) admitted on every service ([`Topology::OneHost`]).
 pub const MAX_WRITERS: usize = 1;
-/// Reader ports (subscribers, listeners) admitted on every service.
+/// Reader ports (subscribers, listeners) admitted on every service ([`Topology::OneHost`]).
 pub const MAX_READERS: usize = 1;
-/// Nodes admitted on every service.
+/// Nodes admitted on every service ([`Topology::OneHost`]).
 pub const MAX_NODES: usize = 2;
+/// Writer ports admitted on every service under [`Topology::Tunnel`]: the local process's and
+/// the tunnel's (an iceoryx2 link holds a publisher and a subscriber, a notifier and a
+/// listener, on every service it bridges).
+pub const TUNNEL_MAX_WRITERS: usize = 2;
+/// Reader ports admitted on every service under [`Topology::Tunnel`]: the local process's and
+/// the tunnel's.
+pub const TUNNEL_MAX_READERS: usize = 2;
+/// Nodes admitted on every service under [`Topology::Tunnel`]: the local process and the
+/// tunnel.
+pub const TUNNEL_MAX_NODES: usize = 2;
+
+/// Environment variable that selects the [`Topology`] when a link is opened: unset or
+/// `one-host`, or `tunnel`.
+pub const TOPOLOGY_ENV: &str = "GRASP_IPC_TOPOLOGY";
+
+/// Who else is on a run's services, which sets their port limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Topology {
+    /// Both processes on one machine: one writer, one reader and two nodes per service, so a
+    /// third process that tries to join a running pair fails at `open()`.
+    #[default]
+    OneHost,
+    /// The peer is on another host behind an iceoryx2 link tunnel
+    /// (`iox2-link-tunnel-zenoh`), which holds a writer and a reader of its own on every
+    /// service: two writers, two readers and two nodes per service (the local process and
+    /// the tunnel).
+    Tunnel,
+}
+
+impl Topology {
+    /// The value of [`TOPOLOGY_ENV`], as written there.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Topology::OneHost => "one-host",
+            Topology::Tunnel => "tunnel",
+        }
+    }
+
+    /// Reads [`TOPOLOGY_ENV`] (unset: [`Topology::OneHost`]).
+    ///
+    /// # Errors
+    /// [`LinkError::InvalidTopology`] for any other value than `one-host` or `tunnel`.
+    pub fn from_env() -> Result<Self, LinkError> {
+        match std::env::var_os(TOPOLOGY_ENV) {
+            None => Ok(Topology::OneHost),
+            Some(raw) => {
+                let text = raw.to_string_lossy();
+                [Topology::OneHost, Topology::Tunnel]
+                    .into_iter()
+                    .find(|t| t.name() == text.trim())
+                    .ok_or(LinkError::InvalidTopology {
+                        value: text.into_owned(),
+                    })
+            }
+        }
+    }
+
+    /// Writer ports, reader ports and nodes admitted on every service.
+    pub const fn limits(self) -> (usize, usize, usize) {
+        match self {
+            Topology::OneHost => (MAX_WRITERS, MAX_READERS, MAX_NODES),
+            Topology::Tunnel => (TUNNEL_MAX_WRITERS, TUNNEL_MAX_READERS, TUNNEL_MAX_NODES),
+        }
+    }
+}
 /// Samples a subscriber may hold at once (each is copied out and released at once).
 pub const SUBSCRIBER_MAX_BORROWED_SAMPLES: usize = 1;
 
@@ -258,6 +327,11 @@ pub enum LinkError {
         /// The rejected value.
         value: String,
     },
+    /// `GRASP_IPC_TOPOLOGY` is set but is neither `one-host` nor `tunnel`.
+    InvalidTopology {
+        /// The rejected value.
+        value: String,
+    },
     /// An iceoryx2 call failed while opening the link.
     Setup {
         /// The step that failed.
@@ -289,6 +363,10 @@ impl fmt::Display for LinkError {
             LinkError::InvalidVersionOverride { value } => write!(
                 f,
                 "invalid {VERSION_OVERRIDE_ENV} value {value:?}: expected an integer in 0..=65535"
+            ),
+            LinkError::InvalidTopology { value } => write!(
+                f,
+                "invalid {TOPOLOGY_ENV} value {value:?}: expected one-host or tunnel"
             ),
             LinkError::Setup { step, detail } => {
                 write!(f, "iceoryx2 setup failed ({step}): {detail}")
@@ -402,12 +480,14 @@ fn open_pubsub<T: Message>(
     node: &Node<Svc>,
     run_id: &str,
     topic: &str,
+    topology: Topology,
 ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, LinkError> {
+    let (writers, readers, nodes) = topology.limits();
     node.service_builder(&service_name(run_id, topic)?)
         .publish_subscribe::<T>()
-        .max_publishers(MAX_WRITERS)
-        .max_subscribers(MAX_READERS)
-        .max_nodes(MAX_NODES)
+        .max_publishers(writers)
+        .max_subscribers(readers)
+        .max_nodes(nodes)
         .history_size(HISTORY_SIZE)
         .subscriber_max_buffer_size(T::BUFFER_SIZE)
         .subscriber_max_borrowed_samples(SUBSCRIBER_MAX_BORROWED_SAMPLES)
@@ -420,12 +500,14 @@ fn open_event(
     node: &Node<Svc>,
     run_id: &str,
     topic: &str,
+    topology: Topology,
 ) -> Result<event::PortFactory<Svc>, LinkError> {
+    let (writers, readers, nodes) = topology.limits();
     node.service_builder(&service_name(run_id, &format!("{topic}_event"))?)
         .event()
-        .max_notifiers(MAX_WRITERS)
-        .max_listeners(MAX_READERS)
-        .max_nodes(MAX_NODES)
+        .max_notifiers(writers)
+        .max_listeners(readers)
+        .max_nodes(nodes)
         .event_id_max_value(EVENT_ID_MAX)
         .disable_notifier_created_event()
         .notifier_dropped_event(PEER_LEFT_EVENT)
@@ -473,6 +555,7 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
     ) -> Result<Self, LinkError> {
         validate_run_id(run_id)?;
         let version_override = version_override_from_env()?;
+        let topology = Topology::from_env()?;
 
         // A crashed previous run must never block this one.
         cleanup_dead_nodes();
@@ -487,10 +570,10 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
             .create::<Svc>()
             .map_err(setup("create node"))?;
 
-        let tx_service = open_pubsub::<Tx>(&node, run_id, tx_topic)?;
-        let rx_service = open_pubsub::<Rx>(&node, run_id, rx_topic)?;
-        let tx_event = open_event(&node, run_id, tx_topic)?;
-        let rx_event = open_event(&node, run_id, rx_topic)?;
+        let tx_service = open_pubsub::<Tx>(&node, run_id, tx_topic, topology)?;
+        let rx_service = open_pubsub::<Rx>(&node, run_id, rx_topic, topology)?;
+        let tx_event = open_event(&node, run_id, tx_topic, topology)?;
+        let rx_event = open_event(&node, run_id, rx_topic, topology)?;
 
         // The listener is created before the subscriber: once the peer sees our subscriber,
         // our listener exists too.
@@ -744,7 +827,8 @@ macro_rules! link_type {
                 "Opens the link for run `run_id`: publishes `", stringify!($tx),
                 "` on `grasp/<run_id>/", $tx_topic, "` and subscribes `", stringify!($rx),
                 "` on `grasp/<run_id>/", $rx_topic, "`.\n\n",
-                "Cleans up dead nodes first, reads `GRASP_PROTOCOL_VERSION_OVERRIDE` once, ",
+                "Cleans up dead nodes first, reads `GRASP_PROTOCOL_VERSION_OVERRIDE` and ",
+                "`GRASP_IPC_TOPOLOGY` ([`Topology`]) once, ",
                 "creates the node, the four services and the ports. Allocates; the per-sample ",
                 "calls do not (see the module documentation for iceoryx2's one allocation per loan)."
             )]

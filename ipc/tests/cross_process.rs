@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use grasp_ipc::{
     cleanup_dead_nodes, unique_run_id, CommandSample, ControllerLink, DecodeError, LinkError,
-    PlantLink, SensorSample, WaitMode, PROTOCOL_VERSION, VERSION_OVERRIDE_ENV,
+    PlantLink, SensorSample, WaitMode, PROTOCOL_VERSION, TOPOLOGY_ENV, VERSION_OVERRIDE_ENV,
 };
 
 const CHILD_ROLE_ENV: &str = "GRASP_IPC_TEST_CHILD_ROLE";
@@ -17,7 +17,21 @@ const CHILD_RUN_ENV: &str = "GRASP_IPC_TEST_CHILD_RUN_ID";
 const WAIT: Duration = Duration::from_secs(20);
 
 fn spawn_child(role: &str, run_id: &str, version_override: Option<&str>) -> Child {
+    spawn_child_with(role, run_id, version_override, None)
+}
+
+fn spawn_child_with(
+    role: &str,
+    run_id: &str,
+    version_override: Option<&str>,
+    topology: Option<&str>,
+) -> Child {
     let mut cmd = Command::new(std::env::current_exe().unwrap());
+    if let Some(t) = topology {
+        cmd.env(TOPOLOGY_ENV, t);
+    } else {
+        cmd.env_remove(TOPOLOGY_ENV);
+    }
     cmd.args(["--exact", "child_entry", "--nocapture", "--test-threads=1"])
         .env(CHILD_ROLE_ENV, role)
         .env(CHILD_RUN_ENV, run_id)
@@ -37,6 +51,27 @@ fn child_entry() {
     else {
         return;
     };
+    if role == "ports" {
+        // Opens the plant side, then tries to add writer ports next to it, as a tunnel does.
+        let _link = PlantLink::open(&run_id, WaitMode::BusyPoll).unwrap();
+        let node = iceoryx2::prelude::NodeBuilder::new()
+            .create::<iceoryx2::prelude::ipc::Service>()
+            .unwrap();
+        let name = iceoryx2::prelude::ServiceName::new(&format!("grasp/{run_id}/sensor")).unwrap();
+        let service = node
+            .service_builder(&name)
+            .publish_subscribe::<SensorSample>()
+            .open()
+            .unwrap();
+        let second = service.publisher_builder().create();
+        let third = service.publisher_builder().create();
+        println!(
+            "child: second writer {}, third writer {}",
+            second.is_ok(),
+            third.is_ok()
+        );
+        return;
+    }
     let mut link = PlantLink::open(&run_id, WaitMode::BusyPoll).unwrap();
     match role.as_str() {
         "version" => {
@@ -108,6 +143,47 @@ fn invalid_version_override_is_refused_at_open() {
         stderr.contains("InvalidVersionOverride"),
         "unexpected child output: {stderr}"
     );
+}
+
+fn child_output(mut child: Child) -> (bool, String, String) {
+    let deadline = Instant::now() + WAIT;
+    while child.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "child did not exit");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn invalid_topology_is_refused_at_open_naming_the_variable() {
+    let run = unique_run_id();
+    let (ok, _, stderr) = child_output(spawn_child_with("version", &run, None, Some("sideways")));
+    assert!(!ok);
+    assert!(
+        stderr.contains("InvalidTopology") && stderr.contains("sideways"),
+        "unexpected child output: {stderr}"
+    );
+}
+
+/// One host: a second writer on a running service is refused. Tunnel: the tunnel's writer is
+/// admitted next to the local process's, a third is refused.
+#[test]
+fn the_topology_sets_how_many_writers_a_service_admits() {
+    for (topology, expected) in [
+        (None, "second writer false, third writer false"),
+        (Some("one-host"), "second writer false, third writer false"),
+        (Some("tunnel"), "second writer true, third writer false"),
+    ] {
+        let run = unique_run_id();
+        let (ok, stdout, stderr) = child_output(spawn_child_with("ports", &run, None, topology));
+        assert!(ok, "{topology:?}: {stderr}");
+        assert!(stdout.contains(expected), "{topology:?}: {stdout}");
+    }
 }
 
 /// A peer killed with SIGKILL leaves a dead node: `peer_alive` notices it, the dead-node
