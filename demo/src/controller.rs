@@ -87,6 +87,20 @@ impl Drop for Started {
     }
 }
 
+/// `program` started through `wrap`, a command line split at spaces (none or empty: started
+/// directly), e.g. `nsenter -t PID -m -n --` to start it in another host's namespaces.
+pub fn wrapped(wrap: Option<&str>, program: &Path) -> Command {
+    let mut words = wrap.unwrap_or("").split_whitespace();
+    match words.next() {
+        Some(first) => {
+            let mut c = Command::new(first);
+            c.args(words).arg(program);
+            c
+        }
+        None => Command::new(program),
+    }
+}
+
 /// What a controller run needs.
 pub struct Spec<'a> {
     /// rt-loop / grasp-bridge folder.
@@ -108,6 +122,8 @@ pub struct Spec<'a> {
     pub lqr_alone: bool,
     /// Pin to CPU 1.
     pub pin: bool,
+    /// A command line (split at spaces) that starts rt-loop (see grasp-demo --controller-wrap).
+    pub wrap: Option<&'a str>,
 }
 
 /// Starts the chosen controller for one run.
@@ -119,7 +135,7 @@ pub fn start(
     let report = s.dir.join("rt-report.json");
     match (choice, images) {
         (ControllerKind::Host, _) => {
-            let mut ctl = Command::new(s.bin.join("rt-loop"));
+            let mut ctl = wrapped(s.wrap, &s.bin.join("rt-loop"));
             ctl.arg(s.scenario)
                 .args(["--run-id", s.run_id, "--wait", s.wait, "--mode", s.mode])
                 .arg("--gains")
@@ -189,6 +205,25 @@ pub fn start(
                 .spawn()
                 .map_err(|e| format!("starting {}: {e}", s.bin.join("grasp-bridge").display()))?;
             Ok(started)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wrap_goes_before_the_program_and_none_starts_it_directly() {
+        let exe = Path::new("/x/release/rt-loop");
+        let c = wrapped(Some("nsenter -t 42 -m -n --"), exe);
+        assert_eq!(c.get_program(), "nsenter");
+        let args: Vec<_> = c.get_args().collect();
+        assert_eq!(args, ["-t", "42", "-m", "-n", "--", "/x/release/rt-loop"]);
+        for w in [None, Some(""), Some("  ")] {
+            let c = wrapped(w, exe);
+            assert_eq!(c.get_program(), exe.as_os_str());
+            assert_eq!(c.get_args().count(), 0);
         }
     }
 }

@@ -58,6 +58,17 @@ struct Args {
     /// grasp-bridge (builds the firmware for the scenario's gain table first).
     #[arg(long, value_enum, default_value_t = ControllerKind::Host)]
     controller: ControllerKind,
+    /// A command line (split at spaces) that starts rt-loop, e.g. in another network and mount
+    /// namespace: `nsenter -t PID -m -n --` (scripts/two-hosts). Host controller only.
+    #[arg(long, value_name = "CMD")]
+    controller_wrap: Option<String>,
+    /// A command line (split at spaces) that starts the plant, as --controller-wrap.
+    #[arg(long, value_name = "CMD")]
+    plant_wrap: Option<String>,
+    /// Run ids PREFIX-optimized and PREFIX-unoptimized instead of unique ones (so that a
+    /// tunnel started beforehand can name the runs' services, see scripts/two-hosts).
+    #[arg(long, value_name = "PREFIX")]
+    run_id_prefix: Option<String>,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -168,7 +179,10 @@ fn run_once(
 ) -> Result<Run, String> {
     let dir = a.out.join(label);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let run_id = grasp_ipc::unique_run_id();
+    let run_id = a
+        .run_id_prefix
+        .as_ref()
+        .map_or_else(grasp_ipc::unique_run_id, |p| format!("{p}-{label}"));
     let wait = arg_name(&a.wait);
     let mut started = controller::start(
         a.controller,
@@ -183,10 +197,11 @@ fn run_once(
             dir: &dir,
             lqr_alone,
             pin: a.pin,
+            wrap: a.controller_wrap.as_deref(),
         },
     )?;
     let ctl = &mut started.child;
-    let mut plant = plant::command(a.plant, bin);
+    let mut plant = controller::wrapped(a.plant_wrap.as_deref(), &plant::program(a.plant, bin));
     plant
         .arg(&a.scenario)
         .args([
@@ -355,6 +370,10 @@ fn main() -> ExitCode {
             }
         },
     };
+    if a.controller_wrap.is_some() && a.controller != ControllerKind::Host {
+        eprintln!("grasp-demo: error: --controller-wrap starts rt-loop only (--controller host)");
+        return ExitCode::from(2);
+    }
     let images = match a.controller {
         ControllerKind::Host => Ok(None),
         ControllerKind::McuQemu => make_gains(&a, &bin)

@@ -5,7 +5,6 @@
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 pub use grasp_records::PlantKind;
 
@@ -28,11 +27,6 @@ pub fn program(kind: PlantKind, bin: &Path) -> PathBuf {
         PlantKind::Sim => bin.join("plant-sim"),
         PlantKind::Mujoco => mujoco_launcher(),
     }
-}
-
-/// The command that starts a plant (the caller adds the arguments, common to both).
-pub fn command(kind: PlantKind, bin: &Path) -> Command {
-    Command::new(program(kind, bin))
 }
 
 /// The plant's process name, for messages.

@@ -1,0 +1,165 @@
+//! Controller and plant on two hosts through iceoryx2's Zenoh link tunnel (`scripts/two-hosts`):
+//! two network namespaces joined by a veth pair, each with private /dev/shm and /tmp/iceoryx2,
+//! made and removed by the script. Needs root and network namespaces: where they cannot be made
+//! the script says so and these tests fail (they never skip). Needs the tunnel, built by
+//! `scripts/tunnel-build` (scripts/test runs it; the script builds it when missing).
+//!
+//! The figures (round trip, tunnel CPU, outage times) are printed, never asserted: the machine
+//! is shared.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+
+mod common_faults;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common_faults::{events, paper, plant_summary, real_time_alone, root, rt_report, Rows, Scratch};
+use grasp_records::{EndReason, Summary};
+
+/// The target folder of the binaries under test (the script runs them from there).
+fn target_dir() -> PathBuf {
+    grasp_tests::bin_dir()
+        .parent()
+        .expect("target folder")
+        .to_path_buf()
+}
+
+/// Runs `bash scripts/two-hosts ARGS`; panics with its output when it fails.
+fn two_hosts(args: &[&str]) {
+    let out = Command::new("bash")
+        .arg(root().join("scripts/two-hosts"))
+        .args(args)
+        .env("CARGO_TARGET_DIR", target_dir())
+        .env_remove("GRASP_IPC_TOPOLOGY")
+        .output()
+        .expect("bash");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert!(
+        out.status.success(),
+        "scripts/two-hosts {args:?} failed ({}):\n{stderr}",
+        out.status
+    );
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_runs_across_the_tunnel() {
+    let _cores = real_time_alone();
+    let dir = Scratch::new("two-hosts");
+    let out = dir.join("paper");
+    let scenario = paper();
+    two_hosts(&[scenario.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    // Lock-step: byte for byte the one-host trajectory, both runs (compared here again, not
+    // only by the script).
+    for run in ["optimized", "unoptimized"] {
+        let two = read(&out.join("lockstep").join(run).join("trajectory.csv"));
+        let one = read(
+            &out.join("one-host/lockstep")
+                .join(run)
+                .join("trajectory.csv"),
+        );
+        assert!(two.len() > 1000, "{run}: {} bytes", two.len());
+        assert!(two == one, "{run}: the two-host trajectory differs");
+    }
+    for mode in ["lockstep", "realtime"] {
+        let s: Summary = grasp_records::read_json(&out.join(mode).join("summary.json")).unwrap();
+        assert_eq!(s.optimized.cycles, 3000, "{mode}: {s:#?}");
+        assert_eq!(s.optimized.contact_losses, 0, "{mode}");
+        assert!(s.optimized.latency_us.samples > 0);
+        for f in ["fig5_states.png", "fig9_friction_angles.svg", "trajectory.csv"] {
+            assert!(out.join(mode).join(f).exists(), "{mode}/{f}");
+        }
+    }
+    let figures: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("two-hosts.json"))).unwrap();
+    assert_eq!(
+        figures["lockstep_trajectories_identical_to_one_host"],
+        serde_json::Value::Bool(true)
+    );
+    eprintln!("{}", serde_json::to_string_pretty(&figures).unwrap());
+}
+
+/// One real-time run across the tunnel with fault `kind` 1.5 s in; checks that the plant's
+/// command timeout held the last command, rt-loop's watchdog went to the safe hold, both
+/// resumed, no contact was lost and the run ended normally.
+fn fault_run(kind: &str) {
+    let _cores = real_time_alone();
+    let dir = Scratch::new(kind);
+    let out = dir.join("run");
+    let scenario = paper();
+    two_hosts(&[
+        "fault",
+        kind,
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let p = plant_summary(&out.join("plant-summary.json"));
+    let r = rt_report(&out.join("rt-report.json"));
+    assert_eq!(r.end, EndReason::EndOfRun, "{r:#?}");
+    assert_eq!(p.contact_losses, 0, "{p:#?}");
+    // The plant: a command timeout, the last command held through it, then control again.
+    let timeouts = events(&p.events, "command_timeout");
+    assert!(!timeouts.is_empty(), "no command timeout: {p:#?}");
+    assert!(p.controller.recoveries >= 1, "{p:#?}");
+    let rows = Rows::read(&out.join("trajectory.csv"));
+    let k0 = usize::try_from(timeouts[0].1).unwrap();
+    let back = events(&p.events, "recovered");
+    let k1 = back
+        .iter()
+        .map(|e| usize::try_from(e.1).unwrap())
+        .find(|&k| k > k0)
+        .unwrap_or_else(|| panic!("no recovery after the timeout: {p:#?}"));
+    let held = rows.command(k0);
+    for i in k0..k1.min(rows.len()) {
+        assert_eq!(rows.command(i), held, "row {i}: the held command changed");
+    }
+    // rt-loop: stale sensor, safe hold, recovered.
+    assert!(r.watchdog.stale_transitions >= 1, "{r:#?}");
+    assert!(r.watchdog.recoveries >= 1, "{r:#?}");
+    assert!(r.watchdog.heartbeats >= 1, "{r:#?}");
+    // Back on target after the outage.
+    let last = rows.row(rows.len() - 1);
+    assert!((last.x_m - 0.3345).abs() < 2e-3, "{last:?}");
+    eprintln!(
+        "{kind}: plant command timeouts {}, held {} periods (rows {k0}..{k1}), longest recovery \
+         {:.1} ms, controller losses/returns {}/{}; rt-loop stale {} times, longest {:.1} ms, \
+         {} safe-hold heartbeats, plant losses/returns {}/{}; late commands {} of {}",
+        p.command_timeouts,
+        k1 - k0,
+        p.controller.max_recover_ms,
+        p.controller.losses,
+        p.controller.returns,
+        r.watchdog.stale_transitions,
+        r.watchdog.max_stale_ms,
+        r.watchdog.heartbeats,
+        r.plant.losses,
+        r.plant.returns,
+        p.late_commands,
+        p.cycles
+    );
+}
+
+#[test]
+fn tunnel_killed_on_the_controller_host_plant_holds_controller_holds_both_resume() {
+    fault_run("tunnel-kill-a");
+}
+
+#[test]
+fn tunnel_killed_on_the_plant_host_plant_holds_controller_holds_both_resume() {
+    fault_run("tunnel-kill-b");
+}
+
+#[test]
+fn link_cut_for_200_ms_plant_holds_controller_holds_both_resume() {
+    fault_run("link-cut");
+}
