@@ -9,8 +9,8 @@ pub mod messages;
 
 pub use link::{
     cleanup_dead_nodes, quiet_transport_logs, unique_run_id, ControllerLink, LinkError, PlantLink,
-    Topology, TransportError, WaitMode, TOPOLOGY_ENV, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
-    SPIN_CHECK_EVERY,
+    Topology, TransportError, WaitMode, COMMAND_BUFFER_SIZE, HISTORY_SIZE, SENSOR_BUFFER_SIZE,
+    SPIN_CHECK_EVERY, TOPOLOGY_ENV,
 };
 pub use messages::{
     CommandSample, DecodeError, Header, SensorSample, CONTACT1_SLIPPING, CONTACT1_TOUCHING,

@@ -18,7 +18,9 @@ mod common_faults;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common_faults::{events, paper, plant_summary, real_time_alone, root, rt_report, Rows, Scratch};
+use common_faults::{
+    events, paper, plant_summary, real_time_alone, root, rt_report, Rows, Scratch,
+};
 use grasp_records::{EndReason, Summary};
 
 /// The target folder of the binaries under test (the script runs them from there).
@@ -75,7 +77,11 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_runs_across_th
         assert_eq!(s.optimized.cycles, 3000, "{mode}: {s:#?}");
         assert_eq!(s.optimized.contact_losses, 0, "{mode}");
         assert!(s.optimized.latency_us.samples > 0);
-        for f in ["fig5_states.png", "fig9_friction_angles.svg", "trajectory.csv"] {
+        for f in [
+            "fig5_states.png",
+            "fig9_friction_angles.svg",
+            "trajectory.csv",
+        ] {
             assert!(out.join(mode).join(f).exists(), "{mode}/{f}");
         }
     }
@@ -162,4 +168,23 @@ fn tunnel_killed_on_the_plant_host_plant_holds_controller_holds_both_resume() {
 #[test]
 fn link_cut_for_200_ms_plant_holds_controller_holds_both_resume() {
     fault_run("link-cut");
+}
+
+#[test]
+fn a_peer_with_another_protocol_version_is_refused_across_the_tunnel() {
+    let _cores = real_time_alone();
+    let dir = Scratch::new("two-hosts-version");
+    let out = dir.join("run");
+    let scenario = paper();
+    two_hosts(&[
+        "version",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let log = String::from_utf8_lossy(&read(&out.join("rt-loop.log"))).into_owned();
+    assert!(
+        log.contains("protocol version mismatch: this build speaks 1, peer sent 2"),
+        "{log}"
+    );
 }
