@@ -69,6 +69,11 @@ struct Args {
     /// tunnel started beforehand can name the runs' services, see scripts/two-hosts).
     #[arg(long, value_name = "PREFIX")]
     run_id_prefix: Option<String>,
+    /// Start the plant this many ms after the controller. Across a tunnel: the controller's
+    /// host then has its bridges up before the plant's first sample, which Zenoh would drop
+    /// if sent before the other side subscribed (scripts/two-hosts).
+    #[arg(long, value_name = "MS", default_value_t = 0)]
+    plant_after_ms: u64,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -201,6 +206,7 @@ fn run_once(
         },
     )?;
     let ctl = &mut started.child;
+    std::thread::sleep(Duration::from_millis(a.plant_after_ms));
     let mut plant = controller::wrapped(a.plant_wrap.as_deref(), &plant::program(a.plant, bin));
     plant
         .arg(&a.scenario)

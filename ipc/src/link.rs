@@ -543,6 +543,20 @@ struct Endpoint<Tx: Message, Rx: Message> {
     mode: WaitMode,
     version_override: Option<u16>,
     peer_seen: bool,
+    topology: Topology,
+}
+
+/// How long a link under [`Topology::Tunnel`] keeps its ports when dropped: the tunnel, woken
+/// by the last send's notification, forwards what is still on the services (the plant's
+/// end-of-run sample) before it sees the process gone and closes its bridges.
+pub const TUNNEL_LINGER: Duration = Duration::from_millis(200);
+
+impl<Tx: Message, Rx: Message> Drop for Endpoint<Tx, Rx> {
+    fn drop(&mut self) {
+        if self.topology == Topology::Tunnel {
+            std::thread::sleep(TUNNEL_LINGER);
+        }
+    }
 }
 
 impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
@@ -618,6 +632,7 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
             mode,
             version_override,
             peer_seen: false,
+            topology,
         })
     }
 
