@@ -74,6 +74,9 @@ struct Args {
     /// if sent before the other side subscribed (scripts/two-hosts).
     #[arg(long, value_name = "MS", default_value_t = 0)]
     plant_after_ms: u64,
+    /// Longest time a run may take, s (default: 60 s plus three times the scenario's duration).
+    #[arg(long, value_name = "S")]
+    time_limit_s: Option<f64>,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -98,6 +101,7 @@ fn wait_pair(
     let mut p: Option<Result<i32, String>> = None;
     let mut c: Option<Result<i32, String>> = None;
     let mut failed_at: Option<Instant> = None;
+    let mut plant_done_at: Option<Instant> = None;
     loop {
         for (slot, child, name) in [
             (&mut p, &mut *plant, "plant-sim"),
@@ -114,6 +118,9 @@ fn wait_pair(
         if let (Some(pp), Some(cc)) = (&p, &c) {
             return (pp.clone(), cc.clone());
         }
+        if p.is_some() && plant_done_at.is_none() {
+            plant_done_at = Some(Instant::now());
+        }
         let one_failed =
             matches!(p, Some(ref r) if r != &Ok(0)) || matches!(c, Some(ref r) if r != &Ok(0));
         if one_failed && failed_at.is_none() {
@@ -126,7 +133,7 @@ fn wait_pair(
         }
         let overdue = start.elapsed() > limit
             || failed_at.is_some_and(|t| t.elapsed() > Duration::from_secs(3))
-            || (p.is_some() && c.is_none() && start.elapsed() > limit / 2);
+            || plant_done_at.is_some_and(|t| t.elapsed() > Duration::from_secs(5));
         if overdue {
             for (slot, child, name) in [
                 (&mut p, &mut *plant, "plant-sim"),
@@ -237,7 +244,11 @@ fn run_once(
         }
     };
     // Generous: lockstep runs take well under a second per 1000 cycles here.
-    let limit = Duration::from_secs_f64(60.0 + 3.0 * s.run.duration_s);
+    let limit = Duration::from_secs_f64(
+        a.time_limit_s
+            .unwrap_or(60.0 + 3.0 * s.run.duration_s)
+            .clamp(1.0, 86_400.0),
+    );
     let (pc, cc) = wait_pair(&mut plant, ctl, limit);
     match (pc, cc) {
         (Ok(0), Ok(0)) => {}
