@@ -549,7 +549,7 @@ struct Endpoint<Tx: Message, Rx: Message> {
 /// How long a link under [`Topology::Tunnel`] keeps its ports when dropped: the tunnel, woken
 /// by the last send's notification, forwards what is still on the services (the plant's
 /// end-of-run sample) before it sees the process gone and closes its bridges.
-pub const TUNNEL_LINGER: Duration = Duration::from_millis(200);
+pub const TUNNEL_LINGER: Duration = Duration::from_millis(1000);
 
 impl<Tx: Message, Rx: Message> Drop for Endpoint<Tx, Rx> {
     fn drop(&mut self) {
