@@ -683,8 +683,15 @@ pub fn markdown(r: &Value) -> String {
     for line in r["notes"].as_array().into_iter().flatten() {
         let _ = writeln!(s, "- {}", line.as_str().unwrap_or(""));
     }
+    // Measured by scripts/two-hosts, not by scripts/bench: kept as written.
+    s.push('\n');
+    s.push_str(TWO_HOSTS_SECTION);
     s
 }
+
+/// The two-host section of BENCHMARKS.md (`benches/two-hosts.md`, from a run of
+/// `scripts/two-hosts`).
+const TWO_HOSTS_SECTION: &str = include_str!("../two-hosts.md");
 
 /// The closing notes: what limits each figure that misses its target, from the measured values.
 pub fn notes(r: &Value) -> Vec<String> {

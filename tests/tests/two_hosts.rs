@@ -72,7 +72,8 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
         assert!(two.len() > 1000, "{run}: {} bytes", two.len());
         assert!(two == one, "{run}: the two-host trajectory differs");
     }
-    for mode in ["lockstep"] {
+    {
+        let mode = "lockstep";
         let s: Summary = grasp_records::read_json(&out.join(mode).join("summary.json")).unwrap();
         assert_eq!(s.optimized.cycles, 3000, "{mode}: {s:#?}");
         assert!(s.optimized.latency_us.samples > 0);
@@ -107,6 +108,9 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
         serde_json::Value::Bool(true)
     );
     eprintln!("{}", serde_json::to_string_pretty(&figures).unwrap());
+    // The runs lived in the hosts' own iceoryx2 domains: none of their services is in this
+    // machine's.
+    assert!(services_named("grasp/th").is_empty(), "{:?}", services_named("grasp/th"));
 }
 
 /// One real-time run across the tunnel with fault `kind` 1.5 s in; checks that the plant's
@@ -171,19 +175,19 @@ fn fault_run(kind: &str) {
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 4 ms of CPU per hop: 3988 of 4000 commands late); run with --ignored"]
+#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn tunnel_killed_on_the_controller_host_plant_holds_controller_holds_both_resume() {
     fault_run("tunnel-kill-a");
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 4 ms of CPU per hop: 3988 of 4000 commands late); run with --ignored"]
+#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn tunnel_killed_on_the_plant_host_plant_holds_controller_holds_both_resume() {
     fault_run("tunnel-kill-b");
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 4 ms of CPU per hop: 3988 of 4000 commands late); run with --ignored"]
+#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn link_cut_for_200_ms_plant_holds_controller_holds_both_resume() {
     fault_run("link-cut");
 }
