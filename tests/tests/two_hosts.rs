@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use common_faults::{
-    events, paper, plant_summary, real_time_alone, root, rt_report, Rows, Scratch,
+    events, paper, plant_summary, real_time_alone, root, rt_report, services_named, Rows, Scratch,
 };
 use grasp_records::{EndReason, Summary};
 
@@ -110,7 +110,11 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
     eprintln!("{}", serde_json::to_string_pretty(&figures).unwrap());
     // The runs lived in the hosts' own iceoryx2 domains: none of their services is in this
     // machine's.
-    assert!(services_named("grasp/th").is_empty(), "{:?}", services_named("grasp/th"));
+    assert!(
+        services_named("grasp/th").is_empty(),
+        "{:?}",
+        services_named("grasp/th")
+    );
 }
 
 /// One real-time run across the tunnel with fault `kind` 1.5 s in; checks that the plant's
