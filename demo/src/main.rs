@@ -58,6 +58,25 @@ struct Args {
     /// grasp-bridge (builds the firmware for the scenario's gain table first).
     #[arg(long, value_enum, default_value_t = ControllerKind::Host)]
     controller: ControllerKind,
+    /// A command line (split at spaces) that starts rt-loop, e.g. in another network and mount
+    /// namespace: `nsenter -t PID -m -n --` (scripts/two-hosts). Host controller only.
+    #[arg(long, value_name = "CMD")]
+    controller_wrap: Option<String>,
+    /// A command line (split at spaces) that starts the plant, as --controller-wrap.
+    #[arg(long, value_name = "CMD")]
+    plant_wrap: Option<String>,
+    /// Run ids PREFIX-optimized and PREFIX-unoptimized instead of unique ones (so that a
+    /// tunnel started beforehand can name the runs' services, see scripts/two-hosts).
+    #[arg(long, value_name = "PREFIX")]
+    run_id_prefix: Option<String>,
+    /// Start the plant this many ms after the controller. Across a tunnel: the controller's
+    /// host then has its bridges up before the plant's first sample, which Zenoh would drop
+    /// if sent before the other side subscribed (scripts/two-hosts).
+    #[arg(long, value_name = "MS", default_value_t = 0)]
+    plant_after_ms: u64,
+    /// Longest time a run may take, s (default: 60 s plus three times the scenario's duration).
+    #[arg(long, value_name = "S")]
+    time_limit_s: Option<f64>,
 }
 
 fn arg_name<T: ValueEnum>(v: &T) -> String {
@@ -82,6 +101,7 @@ fn wait_pair(
     let mut p: Option<Result<i32, String>> = None;
     let mut c: Option<Result<i32, String>> = None;
     let mut failed_at: Option<Instant> = None;
+    let mut plant_done_at: Option<Instant> = None;
     loop {
         for (slot, child, name) in [
             (&mut p, &mut *plant, "plant-sim"),
@@ -98,6 +118,9 @@ fn wait_pair(
         if let (Some(pp), Some(cc)) = (&p, &c) {
             return (pp.clone(), cc.clone());
         }
+        if p.is_some() && plant_done_at.is_none() {
+            plant_done_at = Some(Instant::now());
+        }
         let one_failed =
             matches!(p, Some(ref r) if r != &Ok(0)) || matches!(c, Some(ref r) if r != &Ok(0));
         if one_failed && failed_at.is_none() {
@@ -110,7 +133,7 @@ fn wait_pair(
         }
         let overdue = start.elapsed() > limit
             || failed_at.is_some_and(|t| t.elapsed() > Duration::from_secs(3))
-            || (p.is_some() && c.is_none() && start.elapsed() > limit / 2);
+            || plant_done_at.is_some_and(|t| t.elapsed() > Duration::from_secs(5));
         if overdue {
             for (slot, child, name) in [
                 (&mut p, &mut *plant, "plant-sim"),
@@ -168,7 +191,10 @@ fn run_once(
 ) -> Result<Run, String> {
     let dir = a.out.join(label);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let run_id = grasp_ipc::unique_run_id();
+    let run_id = a
+        .run_id_prefix
+        .as_ref()
+        .map_or_else(grasp_ipc::unique_run_id, |p| format!("{p}-{label}"));
     let wait = arg_name(&a.wait);
     let mut started = controller::start(
         a.controller,
@@ -183,10 +209,12 @@ fn run_once(
             dir: &dir,
             lqr_alone,
             pin: a.pin,
+            wrap: a.controller_wrap.as_deref(),
         },
     )?;
     let ctl = &mut started.child;
-    let mut plant = plant::command(a.plant, bin);
+    std::thread::sleep(Duration::from_millis(a.plant_after_ms));
+    let mut plant = controller::wrapped(a.plant_wrap.as_deref(), &plant::program(a.plant, bin));
     plant
         .arg(&a.scenario)
         .args([
@@ -216,7 +244,11 @@ fn run_once(
         }
     };
     // Generous: lockstep runs take well under a second per 1000 cycles here.
-    let limit = Duration::from_secs_f64(60.0 + 3.0 * s.run.duration_s);
+    let limit = Duration::from_secs_f64(
+        a.time_limit_s
+            .unwrap_or(60.0 + 3.0 * s.run.duration_s)
+            .clamp(1.0, 86_400.0),
+    );
     let (pc, cc) = wait_pair(&mut plant, ctl, limit);
     match (pc, cc) {
         (Ok(0), Ok(0)) => {}
@@ -355,6 +387,10 @@ fn main() -> ExitCode {
             }
         },
     };
+    if a.controller_wrap.is_some() && a.controller != ControllerKind::Host {
+        eprintln!("grasp-demo: error: --controller-wrap starts rt-loop only (--controller host)");
+        return ExitCode::from(2);
+    }
     let images = match a.controller {
         ControllerKind::Host => Ok(None),
         ControllerKind::McuQemu => make_gains(&a, &bin)
