@@ -2,7 +2,8 @@
 //! two network namespaces joined by a veth pair, each with private /dev/shm and /tmp/iceoryx2,
 //! made and removed by the script. Needs root and network namespaces: where they cannot be made
 //! the script says so and these tests fail (they never skip). Needs the tunnel, built by
-//! `scripts/tunnel-build` (scripts/test runs it; the script builds it when missing).
+//! `scripts/tunnel-build`. Built only with the `two-hosts` feature: `bash scripts/test-two-hosts`
+//! builds the tunnel and runs these (scripts/test does not: the tunnel takes ~20 CPU-minutes).
 //!
 //! The figures (round trip, tunnel CPU, outage times) are printed, never asserted: the machine
 //! is shared.
