@@ -29,8 +29,8 @@ pub struct GainsFile {
     pub design: GainDesign,
     /// Control rate of the scenario, Hz (the discrete design depends on it).
     pub rate_hz: f64,
-    /// K, 4 x 6, row-major: `U = U_ff - K (X - X_target)`.
-    pub gain: [[f64; 6]; 4],
+    /// K, 2k x 6 for k contacts, row-major: `U = U_ff - K (X - X_target)`.
+    pub gain: Vec<[f64; 6]>,
     /// Closed-loop poles `[re, im]` (of A - BK; per second for a continuous design, in the z
     /// plane for a discrete one).
     pub poles: Vec<[f64; 2]>,
@@ -100,6 +100,15 @@ pub enum GainsError {
         /// The command that writes one.
         fix: String,
     },
+    /// The scenario has another number of contacts than the program's fingers.
+    Fingers {
+        /// The scenario's name.
+        scenario: String,
+        /// Its number of contacts.
+        contacts: usize,
+        /// The program's number of fingers.
+        fingers: usize,
+    },
     /// The gain holds a non-finite number.
     NonFinite {
         /// Where the table came from.
@@ -134,6 +143,15 @@ impl std::fmt::Display for GainsError {
                 f,
                 "no gain table for scenario '{scenario}': run `{fix}` and pass the file with \
                  --gains"
+            ),
+            Self::Fingers {
+                scenario,
+                contacts,
+                fingers,
+            } => write!(
+                f,
+                "contacts: scenario '{scenario}' has {contacts} contacts, this program runs \
+                 {fingers} fingers"
             ),
             Self::NonFinite { source, fix } => {
                 write!(f, "{source} holds a non-finite gain: run `{fix}`")
@@ -191,7 +209,7 @@ impl GainsFile {
     }
 }
 
-fn check_finite(gain: &[[f64; 6]; 4], source: &GainSource, fix: &str) -> Result<(), GainsError> {
+fn check_finite(gain: &[[f64; 6]], source: &GainSource, fix: &str) -> Result<(), GainsError> {
     if gain.iter().flatten().all(|v| v.is_finite()) {
         Ok(())
     } else {
@@ -208,13 +226,22 @@ fn check_finite(gain: &[[f64; 6]; 4], source: &GainSource, fix: &str) -> Result<
 /// * without, the table in `compiled` named like the scenario, when its digest is the
 ///   scenario's.
 ///
-/// A stale or missing table is an error that names the command to run.
-pub fn resolve(
+/// A stale or missing table is an error that names the command to run. The program runs `K`
+/// fingers (`R = 2K` gain rows): a scenario with another number of contacts is refused, and
+/// so is a gains file with another number of rows.
+pub fn resolve<const K: usize, const R: usize>(
     scenario: &Scenario,
     scenario_path: &Path,
     gains_file: Option<&Path>,
-    compiled: &[GainTable],
-) -> Result<([[f64; 6]; 4], GainSource), GainsError> {
+    compiled: &[GainTable<K, R>],
+) -> Result<([[f64; 6]; R], GainSource), GainsError> {
+    if scenario.fingers() != K {
+        return Err(GainsError::Fingers {
+            scenario: scenario.name.clone(),
+            contacts: scenario.fingers(),
+            fingers: K,
+        });
+    }
     let want = digest_hex(scenario.design_digest());
     match gains_file {
         Some(path) => {
@@ -230,7 +257,13 @@ pub fn resolve(
                 });
             }
             check_finite(&g.gain, &source, &fix)?;
-            Ok((g.gain, source))
+            let rows = g.gain.len();
+            let gain: [[f64; 6]; R] = g.gain.try_into().map_err(|_| GainsError::Malformed {
+                path: path.to_path_buf(),
+                reason: format!("gain: {rows} rows, the scenario's {K} contacts need {R}"),
+                fix: fix.clone(),
+            })?;
+            Ok((gain, source))
         }
         None => {
             let fix = fix_command(scenario_path, &default_gains_name(scenario_path));
@@ -270,6 +303,9 @@ mod tests {
         .unwrap()
     }
 
+    /// No compiled-in two-finger table.
+    const NONE: &[GainTable] = &[];
+
     fn paper() -> Scenario {
         Scenario::parse(&paper_text()).unwrap()
     }
@@ -293,7 +329,7 @@ mod tests {
             design_digest: digest_hex(s.design_digest()),
             design: s.lqr.design,
             rate_hz: s.control.rate_hz,
-            gain,
+            gain: gain.to_vec(),
             poles: vec![[-1.0, 0.0]],
             residual: 1e-15,
         }
@@ -386,7 +422,7 @@ mod tests {
         let (g, src) = resolve(&s, Path::new("s.toml"), Some(&p), &[PAPER_TABLE]).unwrap();
         assert_eq!((g, src), (gain, GainSource::File(p.clone())));
         let heavier = with("mass_kg = 0.05", "mass_kg = 0.06");
-        let e = resolve(&heavier, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        let e = resolve(&heavier, Path::new("s.toml"), Some(&p), NONE).unwrap_err();
         assert!(matches!(e, GainsError::Stale { .. }), "{e}");
         assert!(
             e.to_string().contains(&format!("--out {}", p.display())),
@@ -399,23 +435,45 @@ mod tests {
         let s = paper();
         let p = scratch("bad");
         let missing = p.with_file_name("absent.json");
-        let e = resolve(&s, Path::new("s.toml"), Some(&missing), &[]).unwrap_err();
+        let e = resolve(&s, Path::new("s.toml"), Some(&missing), NONE).unwrap_err();
         assert!(matches!(e, GainsError::Io { .. }), "{e}");
         std::fs::write(&p, "{not json").unwrap();
-        let e = resolve(&s, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), NONE).unwrap_err();
         assert!(matches!(e, GainsError::Malformed { .. }), "{e}");
         let mut f = file_for(&s, PAPER_TABLE.spec.gain);
         f.format = 2;
         std::fs::write(&p, serde_json::to_string(&f).unwrap()).unwrap();
-        let e = resolve(&s, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), NONE).unwrap_err();
         assert!(e.to_string().contains("format 2"), "{e}");
         // JSON has no NaN; a number beyond f64 is refused by the parser.
         let text = serde_json::to_string(&file_for(&s, PAPER_TABLE.spec.gain))
             .unwrap()
             .replacen("\"gain\":[[", "\"gain\":[[1e999,", 1);
         std::fs::write(&p, text).unwrap();
-        let e = resolve(&s, Path::new("s.toml"), Some(&p), &[]).unwrap_err();
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), NONE).unwrap_err();
         assert!(matches!(e, GainsError::Malformed { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_gains_file_or_scenario_of_another_finger_count_is_refused() {
+        let s = paper();
+        let p = scratch("rows");
+        let mut f = file_for(&s, PAPER_TABLE.spec.gain);
+        f.gain.push([0.0; 6]);
+        std::fs::write(&p, serde_json::to_string(&f).unwrap()).unwrap();
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), NONE).unwrap_err();
+        assert!(matches!(e, GainsError::Malformed { .. }), "{e}");
+        assert!(
+            e.to_string()
+                .contains("gain: 5 rows, the scenario's 2 contacts need 4"),
+            "{e}"
+        );
+        let three: &[GainTable<3, 6>] = &[];
+        let e = resolve(&s, Path::new("s.toml"), Some(&p), three).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "contacts: scenario 'paper' has 2 contacts, this program runs 3 fingers"
+        );
     }
 
     #[test]

@@ -9,7 +9,7 @@ use std::hash::Hasher as _;
 use std::path::Path;
 
 use grasp_core::controller::ControllerSpec;
-use grasp_core::model::GraspModel;
+use grasp_core::model::{GraspModel, ModelError, MAX_FINGERS};
 use grasp_core::policy::GripPolicy;
 use serde::Deserialize;
 
@@ -28,9 +28,9 @@ pub struct Scenario {
     pub object: ObjectSection,
     /// The environment springs.
     pub environment: EnvironmentSection,
-    /// Exactly two contacts.
+    /// 2 to [`MAX_FINGERS`] contacts.
     pub contacts: Vec<ContactSection>,
-    /// Friction of both contacts.
+    /// Friction of every contact.
     pub friction: FrictionSection,
     /// LQR weights and design.
     pub lqr: LqrSection,
@@ -105,9 +105,9 @@ pub enum GainDesign {
 pub struct LqrSection {
     /// State weight Q (6x6).
     pub q: Vec<Vec<f64>>,
-    /// Input weight R (4x4).
+    /// Input weight R (2k x 2k for k contacts).
     pub r: Vec<Vec<f64>>,
-    /// Optional cross weight N (6x4).
+    /// Optional cross weight N (6 x 2k).
     #[serde(default)]
     pub n: Option<Vec<Vec<f64>>>,
     /// Continuous or discrete design.
@@ -130,7 +130,8 @@ pub struct GripSection {
     pub policy: GripPolicy,
     /// Friction margin of the least squeeze, degrees.
     pub margin_deg: f64,
-    /// Largest internal force |k|, N.
+    /// Two contacts: the largest internal force |k|, N. More: the largest normal force of
+    /// each finger, N.
     pub max_force_n: f64,
 }
 
@@ -248,6 +249,9 @@ impl Default for WatchdogSection {
         }
     }
 }
+
+/// A linear model `X' = A X + B U`: A (6x6, row-major) and the 2k columns of B.
+pub type LinearModel = ([[f64; 6]; 6], Vec<[f64; 6]>);
 
 /// Lowest control rate a scenario may ask for, Hz.
 pub const MIN_RATE_HZ: f64 = 1.0;
@@ -370,10 +374,11 @@ impl Scenario {
         positive("object.inertia_kg_m2", self.object.inertia_kg_m2)?;
         finite_all("environment.stiffness", &self.environment.stiffness)?;
         finite_all("environment.rest_pose", &self.environment.rest_pose)?;
-        if self.contacts.len() != 2 {
+        let k = self.contacts.len();
+        if !(2..=MAX_FINGERS).contains(&k) {
             return Err(field(
                 "contacts",
-                format!("expected exactly 2 contacts, found {}", self.contacts.len()),
+                format!("expected 2 to {MAX_FINGERS} contacts, found {k}"),
             ));
         }
         for (i, c) in self.contacts.iter().enumerate() {
@@ -391,11 +396,28 @@ impl Scenario {
                 ));
             }
         }
+        for (j, b) in self.contacts.iter().enumerate().skip(1) {
+            if let Some(i) = self.contacts[..j]
+                .iter()
+                .position(|a| a.position_m == b.position_m)
+            {
+                return Err(field(
+                    &format!("contacts[{j}].position_m"),
+                    format!("coincides with contacts[{i}]: two fingers at one point"),
+                ));
+            }
+        }
         positive("friction.mu", self.friction.mu)?;
         matrix("lqr.q", &self.lqr.q, 6, 6)?;
-        matrix("lqr.r", &self.lqr.r, 4, 4)?;
+        matrix("lqr.r", &self.lqr.r, 2 * k, 2 * k)?;
         if let Some(n) = &self.lqr.n {
-            matrix("lqr.n", n, 6, 4)?;
+            matrix("lqr.n", n, 6, 2 * k)?;
+        }
+        if k > 2 && self.grip.policy == GripPolicy::PaperRule {
+            return Err(field(
+                "grip.policy",
+                format!("paper-rule is a two-finger rule; with {k} contacts use min-max, least-squeeze or none"),
+            ));
         }
         let rate = self.control.rate_hz;
         if !(rate.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate)) {
@@ -503,13 +525,49 @@ impl Scenario {
             }
         }
         self.faults.specs()?;
-        self.model().map_err(|e| field("contacts", e.to_string()))?;
+        self.linear_model()
+            .map_err(|e| field("contacts", e.to_string()))?;
         Ok(())
     }
 
-    /// The validated grasp model.
-    pub fn model(&self) -> Result<GraspModel<f64>, grasp_core::model::ModelError> {
+    /// The number of fingers (contacts).
+    pub fn fingers(&self) -> usize {
+        self.contacts.len()
+    }
+
+    /// The validated grasp model of a two-contact scenario (a scenario with more contacts has
+    /// the model of its first two).
+    pub fn model(&self) -> Result<GraspModel<f64>, ModelError> {
         self.spec([[0.0; 6]; 4]).model::<f64>()
+    }
+
+    /// The validated grasp model of a scenario with exactly `K` contacts.
+    pub fn model_k<const K: usize, const R: usize>(
+        &self,
+    ) -> Result<GraspModel<f64, K>, ScenarioError> {
+        self.spec_k::<K, R>([[0.0; 6]; R])?
+            .model::<f64>()
+            .map_err(|e| field("contacts", e.to_string()))
+    }
+
+    /// The linear model `X' = A X + B U` of the scenario's grasp with its k contacts: A (6x6,
+    /// row-major) and the 2k columns of B (`columns[2i]` multiplies `f_ix`, `columns[2i + 1]`
+    /// `f_iy`).
+    pub fn linear_model(&self) -> Result<LinearModel, ModelError> {
+        fn build<const K: usize, const R: usize>(s: &Scenario) -> Result<LinearModel, ModelError> {
+            let m = s.spec_filled::<K, R>([[0.0; 6]; R]).model::<f64>()?;
+            let cols = m.input_columns().iter().flatten().copied().collect();
+            Ok((m.state_matrix(), cols))
+        }
+        match self.contacts.len() {
+            2 => build::<2, 4>(self),
+            3 => build::<3, 6>(self),
+            4 => build::<4, 8>(self),
+            5 => build::<5, 10>(self),
+            6 => build::<6, 12>(self),
+            // Refused by `validate` before this is reached from it; named for direct callers.
+            _ => Err(ModelError::NotPositive("contacts")),
+        }
     }
 
     /// Number of control periods of the run.
@@ -568,18 +626,43 @@ impl Scenario {
     /// `&'static str` naming a compiled-in table; a spec made from a file at run time has the
     /// empty name (the scenario is named by [`Scenario::name`]), so nothing is leaked.
     pub fn spec(&self, gain: [[f64; 6]; 4]) -> ControllerSpec {
+        self.spec_filled(gain)
+    }
+
+    /// The controller spec of a scenario with exactly `K` contacts (`R = 2K` gain rows);
+    /// another number of contacts is refused, naming `contacts`.
+    pub fn spec_k<const K: usize, const R: usize>(
+        &self,
+        gain: [[f64; 6]; R],
+    ) -> Result<ControllerSpec<K, R>, ScenarioError> {
+        if self.contacts.len() != K {
+            return Err(field(
+                "contacts",
+                format!(
+                    "{} contacts, this controller has {K} fingers",
+                    self.contacts.len()
+                ),
+            ));
+        }
+        Ok(self.spec_filled(gain))
+    }
+
+    /// The spec with the first `K` contacts, zero-filled when there are fewer.
+    fn spec_filled<const K: usize, const R: usize>(
+        &self,
+        gain: [[f64; 6]; R],
+    ) -> ControllerSpec<K, R> {
         let c = |i: usize| self.contacts.get(i).cloned();
-        let (c1, c2) = (c(0), c(1));
-        let pos = |c: &Option<ContactSection>| c.as_ref().map_or([0.0; 2], |c| c.position_m);
-        let nrm = |c: &Option<ContactSection>| c.as_ref().map_or([0.0; 2], |c| c.normal);
+        let pos = |c: Option<ContactSection>| c.map_or([0.0; 2], |c| c.position_m);
+        let nrm = |c: Option<ContactSection>| c.map_or([0.0; 2], |c| c.normal);
         ControllerSpec {
             name: "",
             mass_kg: self.object.mass_kg,
             inertia_kg_m2: self.object.inertia_kg_m2,
             stiffness: self.environment.stiffness,
             rest_pose: self.environment.rest_pose,
-            contacts_m: [pos(&c1), pos(&c2)],
-            normals: [nrm(&c1), nrm(&c2)],
+            contacts_m: core::array::from_fn(|i| pos(c(i))),
+            normals: core::array::from_fn(|i| nrm(c(i))),
             mu: self.friction.mu,
             gain,
             target: self.run.target,
@@ -732,10 +815,78 @@ mod tests {
         }
     }
 
+    /// The paper scenario with `extra` contacts appended at distinct points and R, N sized
+    /// `r_size`.
+    fn with_contacts(extra: usize, r_size: usize) -> String {
+        let mut t = paper_text();
+        let rows: Vec<String> = (0..r_size)
+            .map(|i| {
+                let row: Vec<&str> = (0..r_size)
+                    .map(|j| if i == j { "1.0" } else { "0.0" })
+                    .collect();
+                format!("[{}]", row.join(", "))
+            })
+            .collect();
+        let start = t.find("r = [").unwrap();
+        let end = start + t[start..].find("] # paper eq 24").unwrap() + 1;
+        t.replace_range(start..end, &format!("r = [{}]", rows.join(", ")));
+        for i in 0..extra {
+            t.push_str(&format!(
+                "\n[[contacts]]\nposition_m = [-0.05, {:.3}]\nnormal = [1.0, 0.0]\n",
+                0.01 * i as f64
+            ));
+        }
+        t
+    }
+
     #[test]
-    fn three_contacts_are_refused() {
-        let t = paper_text() + "\n[[contacts]]\nposition_m = [0.0, 0.0]\nnormal = [1.0, 0.0]\n";
+    fn two_to_six_contacts_are_read_and_more_refused() {
+        for k in 2..=6 {
+            let s = Scenario::parse(&with_contacts(k - 2, 2 * k)).unwrap();
+            assert_eq!(s.fingers(), k);
+            let (_, b) = s.linear_model().unwrap();
+            assert_eq!(b.len(), 2 * k);
+        }
+        let e = Scenario::parse(&with_contacts(5, 14))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "contacts: expected 2 to 6 contacts, found 7");
+        let t = paper_text().replacen(
+            "[[contacts]]\nposition_m = [0.05, 0.0289]\nnormal = [0.8660254037844386, 0.5]\n",
+            "",
+            1,
+        );
         let e = Scenario::parse(&t).unwrap_err().to_string();
-        assert_eq!(e, "contacts: expected exactly 2 contacts, found 3");
+        assert_eq!(e, "contacts: expected 2 to 6 contacts, found 1");
+    }
+
+    #[test]
+    fn k_contacts_need_r_of_2k_and_distinct_points() {
+        // Three contacts with the two-finger R: the shape names the field.
+        let e = Scenario::parse(&with_contacts(1, 4))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "lqr.r: expected 6 rows, found 4");
+        let t =
+            with_contacts(1, 6).replace("position_m = [-0.05, 0.000]", "position_m = [0.05, 0.07]");
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "contacts[2].position_m: coincides with contacts[0]: two fingers at one point"
+        );
+        let t = with_contacts(1, 6).replace("normal = [1.0, 0.0]", "normal = [0.0, 0.0]");
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert_eq!(e, "contacts[2].normal: must not be zero");
+        let t = with_contacts(1, 6).replace("policy = \"min-max\"", "policy = \"paper-rule\"");
+        let e = Scenario::parse(&t).unwrap_err().to_string();
+        assert!(
+            e.starts_with("grip.policy: paper-rule is a two-finger rule"),
+            "{e}"
+        );
+        // A three-contact scenario gives a three-finger spec, not a two-finger one.
+        let s = Scenario::parse(&with_contacts(1, 6)).unwrap();
+        assert!(s.spec_k::<3, 6>([[0.0; 6]; 6]).is_ok());
+        let e = s.spec_k::<2, 4>([[0.0; 6]; 4]).unwrap_err().to_string();
+        assert_eq!(e, "contacts: 3 contacts, this controller has 2 fingers");
     }
 }

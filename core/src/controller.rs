@@ -1,12 +1,26 @@
 //! The controller step: sensor state -> state error -> LQR command -> equilibrating force ->
-//! internal force -> fingertip command.
+//! internal force -> fingertip command, for `K` fingers (`2..=MAX_FINGERS`, two by default).
 //!
 //! ```text
-//! U     = U_ff - K (X - X_target)        LQR about the target (K precomputed on the host)
+//! U     = U_ff - K (X - X_target)        LQR about the target (K precomputed on the host), 2k
 //! U_ff  = G+ Ks (pose_target - rest)     minimum-norm force holding the object at the target
 //! Fe    = G+ G U                         equilibrating part (object frame)
-//! P     = Fe + k [u; -u]                 internal force chosen by the grip policy
+//! P     = Fe + k [u; -u]                 two fingers: internal force chosen by the grip policy
+//! P     = distribute(G U)                k > 2 fingers: the force distribution of the policy
 //! ```
+//!
+//! With two fingers the internal forces span one dimension and the policies of
+//! [`crate::policy`] choose it in closed form. With more they span `2k - 3`, and the forces come
+//! from [`crate::forces::distribute`] on the wrench `G U`, which balances it exactly:
+//! [`GripPolicy::MinMax`] minimises the largest friction angle, [`GripPolicy::LeastSqueeze`]
+//! the total normal force within the friction margin (falling back to the min-max when no
+//! force meets it, reported as [`KSource::BestEffort`]), [`GripPolicy::None`] adds no internal
+//! force; [`GripPolicy::PaperRule`] is a two-finger rule and refused. Every normal force lies in
+//! `[0, grip.max_force_n]`: for k > 2 fingers `max_grip_force_n` bounds each finger's normal
+//! force (for two fingers it bounds |k|), and the least normal force is zero: a finger the
+//! distribution leaves without force is unused, not pulling ([`UNUSED_FRACTION`]). When no force
+//! within the bound balances the wrench, the command is the equilibrating force, reported as
+//! [`KSource::Infeasible`].
 //!
 //! The forces are turned into the object frame by the measured angle phi, where the grasp
 //! geometry is constant, and back into the base frame for the command: the friction angles are
@@ -15,6 +29,8 @@
 //! non-finite state is refused with [`StepError::NonFiniteState`], and a command that overflowed
 //! is refused with [`StepError::NonFiniteOutput`] rather than sent.
 
+use crate::forces::{self, Contact as ForceContact, ForceError, NormalBounds, Objective, Verdict};
+use crate::friction::{angle_rad, components};
 use crate::grasp::Grasp;
 use crate::minmax::Line;
 use crate::model::{Contact, GraspModel, ModelError, Object};
@@ -22,8 +38,11 @@ use crate::policy::{GripLimits, GripPolicy, GripStatus, KSource, LimitsError, Pr
 use crate::real::{rotate, Real};
 
 /// Everything the controller needs, in `f64` constants: what the host generates from a scenario.
+/// `K` fingers (two by default) and `R = 2K` force components: `gain` has one row per force
+/// component (`R` is a parameter of its own because stable Rust cannot write `2 * K` in a type;
+/// every use checks `R == 2K` at compile time).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ControllerSpec {
+pub struct ControllerSpec<const K: usize = 2, const R: usize = 4> {
     /// Scenario name.
     pub name: &'static str,
     /// Object mass, kg.
@@ -35,13 +54,13 @@ pub struct ControllerSpec {
     /// Environment rest pose `[x m, y m, phi rad]`.
     pub rest_pose: [f64; 3],
     /// Contact points, object frame, m.
-    pub contacts_m: [[f64; 2]; 2],
+    pub contacts_m: [[f64; 2]; K],
     /// Inward contact normals, object frame.
-    pub normals: [[f64; 2]; 2],
+    pub normals: [[f64; 2]; K],
     /// Friction coefficient.
     pub mu: f64,
-    /// LQR gain K (4x6), u = -K x.
-    pub gain: [[f64; 6]; 4],
+    /// LQR gain K (2k x 6), u = -K x.
+    pub gain: [[f64; 6]; R],
     /// Target state `[x, x', y, y', phi, phi']`.
     pub target: [f64; 6],
     /// Initial state of the scenario.
@@ -50,17 +69,36 @@ pub struct ControllerSpec {
     pub policy: GripPolicy,
     /// Friction margin of the least squeeze, radians.
     pub margin_rad: f64,
-    /// Largest internal force |k|, N.
+    /// Two fingers: the largest internal force |k|, N. More fingers: the largest normal force
+    /// of each finger, N.
     pub max_grip_force_n: f64,
     /// Control rate, Hz.
     pub rate_hz: f64,
 }
 
-impl ControllerSpec {
+impl<const K: usize, const R: usize> ControllerSpec<K, R> {
+    /// The number of fingers.
+    pub const FINGERS: usize = K;
+
     /// The validated grasp model of this spec in type `T`.
-    pub fn model<T: Real>(&self) -> Result<GraspModel<T>, ModelError> {
+    pub fn model<T: Real>(&self) -> Result<GraspModel<T, K>, ModelError> {
+        const { assert!(R == 2 * K, "R must be 2K") };
         let v2 = |a: [f64; 2]| [T::c(a[0]), T::c(a[1])];
         let v3 = |a: [f64; 3]| [T::c(a[0]), T::c(a[1]), T::c(a[2])];
+        let mut contacts = [Contact {
+            position_m: [T::zero(); 2],
+            normal: [T::zero(); 2],
+        }; K];
+        for ((c, r), n) in contacts
+            .iter_mut()
+            .zip(self.contacts_m.iter())
+            .zip(self.normals.iter())
+        {
+            *c = Contact {
+                position_m: v2(*r),
+                normal: v2(*n),
+            };
+        }
         GraspModel::new(
             Object {
                 mass_kg: T::c(self.mass_kg),
@@ -68,16 +106,7 @@ impl ControllerSpec {
                 stiffness: v3(self.stiffness),
                 rest_pose: v3(self.rest_pose),
             },
-            [
-                Contact {
-                    position_m: v2(self.contacts_m[0]),
-                    normal: v2(self.normals[0]),
-                },
-                Contact {
-                    position_m: v2(self.contacts_m[1]),
-                    normal: v2(self.normals[1]),
-                },
-            ],
+            contacts,
             T::c(self.mu),
         )
     }
@@ -93,6 +122,9 @@ pub enum StepError {
     },
     /// The command overflowed to a non-finite number (the state is far out of range).
     NonFiniteOutput,
+    /// More than two fingers: the force distribution refused the step (a linear program
+    /// reached its pivot bound, [`ForceError::PivotLimit`]).
+    Distribution(ForceError),
 }
 
 impl core::fmt::Display for StepError {
@@ -100,6 +132,7 @@ impl core::fmt::Display for StepError {
         match self {
             Self::NonFiniteState { index } => write!(f, "state[{index}] is not a finite number"),
             Self::NonFiniteOutput => write!(f, "the command overflowed: state far out of range"),
+            Self::Distribution(e) => write!(f, "force distribution: {e}"),
         }
     }
 }
@@ -113,7 +146,8 @@ pub enum ConfigError {
     Model(ModelError),
     /// A controller field is not finite or out of range, named as in the scenario file:
     /// `gain`, `target`, `friction.mu`, `grip.margin_deg` (the spec's `margin_rad`),
-    /// `grip.max_force_n` (the spec's `max_grip_force_n`).
+    /// `grip.max_force_n` (the spec's `max_grip_force_n`), `grip.policy` (the paper rule with
+    /// more than two fingers).
     Field(&'static str),
 }
 
@@ -134,49 +168,113 @@ impl From<ModelError> for ConfigError {
     }
 }
 
-/// One step's command and diagnostics.
+/// One step's command and diagnostics, for `K` fingers and `R = 2K` force components.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ControlOutput<T> {
-    /// Fingertip command `[f1x, f1y, f2x, f2y]`, base frame, N.
-    pub forces_n: [T; 4],
+pub struct ControlOutput<T, const K: usize = 2, const R: usize = 4> {
+    /// Fingertip command `[f1x, f1y, ..., fKx, fKy]`, base frame, N.
+    pub forces_n: [T; R],
     /// The same without internal force (equilibrating part), N.
-    pub equilibrating_n: [T; 4],
-    /// Internal force k, N.
+    pub equilibrating_n: [T; R],
+    /// Two fingers: the internal force k, N. More: the Euclidean norm of the internal forces
+    /// `P - Fe` over all fingers, N (never negative).
     pub k_n: T,
     /// Friction angles without internal force, radians.
-    pub theta_before_rad: [T; 2],
+    pub theta_before_rad: [T; K],
     /// Friction angles of the command, radians.
-    pub theta_rad: [T; 2],
-    /// Where k came from.
+    pub theta_rad: [T; K],
+    /// Where the internal force came from.
     pub source: KSource,
     /// What the command does at the contacts.
     pub status: GripStatus,
-    /// k was limited to the grip force limit.
+    /// Two fingers: k was limited to the grip force limit. More: a finger's normal force is at
+    /// the force limit (within 1e-4 relative).
     pub force_limited: bool,
 }
 
-/// The controller: constant data only, so `step` takes `&self`.
+/// More than two fingers: a finger whose force components both lie within this fraction of the
+/// force limit carries no force. The distribution leaves it unused (with no least normal force it
+/// may: the others hold the object), so it counts neither as pulling nor as slipping in the
+/// status; its friction angle reads 90 degrees, as every vanished force does
+/// ([`crate::friction`]).
+pub const UNUSED_FRACTION: f64 = 1e-9;
+
+/// The constant data of the k > 2 finger distribution.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Controller<T> {
-    gain: [[T; 6]; 4],
-    target: [T; 6],
-    u_ff: [T; 4],
-    grasp: Grasp<T>,
-    policy: GripPolicy,
-    limits: PreparedLimits<T>,
+struct Distributor<T, const K: usize> {
+    contacts: [ForceContact<T>; K],
+    objective: Objective<T>,
+    bounds: NormalBounds<T>,
 }
 
-impl<T: Real> Controller<T> {
+/// The controller: constant data only, so `step` takes `&self`. `K` fingers (two by default)
+/// and `R = 2K` force components, checked at compile time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Controller<T, const K: usize = 2, const R: usize = 4> {
+    gain: [[T; 6]; R],
+    target: [T; 6],
+    u_ff: [T; R],
+    grasp: Grasp<T, K, R>,
+    policy: GripPolicy,
+    limits: PreparedLimits<T>,
+    distributor: Distributor<T, K>,
+}
+
+/// `v[2i], v[2i+1]`, zero out of range (never panics).
+#[inline]
+fn pair<T: Real, const R: usize>(v: &[T; R], i: usize) -> [T; 2] {
+    let g = |j: usize| v.get(j).copied().unwrap_or_else(T::zero);
+    [g(2 * i), g(2 * i + 1)]
+}
+
+/// Writes `p` into `v[2i], v[2i+1]` (nothing out of range).
+#[inline]
+fn set_pair<T: Real, const R: usize>(v: &mut [T; R], i: usize, p: [T; 2]) {
+    for (j, x) in p.into_iter().enumerate() {
+        if let Some(d) = v.get_mut(2 * i + j) {
+            *d = x;
+        }
+    }
+}
+
+/// Each finger's pair of `v` turned by the angle of `(sin, cos)`.
+#[inline]
+fn rotate_all<T: Real, const K: usize, const R: usize>(v: &[T; R], sin: T, cos: T) -> [T; R] {
+    let mut out = [T::zero(); R];
+    for i in 0..K {
+        set_pair(&mut out, i, rotate(pair(v, i), sin, cos));
+    }
+    out
+}
+
+/// What the grip step decided, in the object frame.
+struct Grip<T, const K: usize, const R: usize> {
+    forces: [T; R],
+    k_n: T,
+    theta_before_rad: [T; K],
+    theta_rad: [T; K],
+    source: KSource,
+    status: GripStatus,
+    force_limited: bool,
+}
+
+impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
     /// Builds the controller from a spec, validating every number.
-    pub fn new(spec: &ControllerSpec) -> Result<Self, ConfigError> {
+    pub fn new(spec: &ControllerSpec<K, R>) -> Result<Self, ConfigError> {
         Self::with_policy(spec, spec.policy)
     }
 
     /// Builds the controller from a spec with another grip policy (for comparisons).
-    pub fn with_policy(spec: &ControllerSpec, policy: GripPolicy) -> Result<Self, ConfigError> {
+    pub fn with_policy(
+        spec: &ControllerSpec<K, R>,
+        policy: GripPolicy,
+    ) -> Result<Self, ConfigError> {
+        const { assert!(R == 2 * K, "R must be 2K") };
         let model = spec.model::<T>()?;
         let grasp = Grasp::new(&model)?;
-        let mut gain = [[T::zero(); 6]; 4];
+        if K > 2 && policy == GripPolicy::PaperRule {
+            return Err(ConfigError::Field("grip.policy"));
+        }
+        let mut gain = [[T::zero(); 6]; R];
         // Every number is converted first and checked in T: a value too large for f32 becomes
         // infinite and is refused, and no f64 arithmetic runs on a single-precision target.
         for (dst, src) in gain.iter_mut().zip(spec.gain.iter()) {
@@ -208,15 +306,43 @@ impl<T: Real> Controller<T> {
         let (s, c) = target[4].sin_cos_native();
         let f = rotate([w[0], w[1]], -s, c);
         let ff_obj = grasp.min_norm_forces([f[0], f[1], w[2]]);
-        let p1 = rotate([ff_obj[0], ff_obj[1]], s, c);
-        let p2 = rotate([ff_obj[2], ff_obj[3]], s, c);
+        let u_ff = rotate_all::<T, K, R>(&ff_obj, s, c);
+        let mut contacts = [ForceContact {
+            r: [T::zero(); 2],
+            n: [T::zero(); 2],
+        }; K];
+        for ((dst, r), n) in contacts
+            .iter_mut()
+            .zip(grasp.positions_m.iter())
+            .zip(grasp.normals.iter())
+        {
+            *dst = ForceContact { r: *r, n: *n };
+        }
+        let prepared = PreparedLimits::new(&limits);
+        // A margin that leaves no cone has no least force: the least squeeze falls back to the
+        // min-max at every step, as for two fingers.
+        let objective = match (policy, prepared.margin_tan) {
+            (GripPolicy::LeastSqueeze, Some(_)) => Objective::LeastForce {
+                mu: limits.mu,
+                margin_rad: limits.margin_rad,
+            },
+            _ => Objective::MinMax,
+        };
         Ok(Self {
             gain,
             target,
-            u_ff: [p1[0], p1[1], p2[0], p2[1]],
+            u_ff,
             grasp,
             policy,
-            limits: PreparedLimits::new(&limits),
+            limits: prepared,
+            distributor: Distributor {
+                contacts,
+                objective,
+                bounds: NormalBounds {
+                    min_normal: T::zero(),
+                    max_normal: limits.max_grip_force_n,
+                },
+            },
         })
     }
 
@@ -226,17 +352,17 @@ impl<T: Real> Controller<T> {
     }
 
     /// The object-frame grasp geometry.
-    pub fn grasp(&self) -> &Grasp<T> {
+    pub fn grasp(&self) -> &Grasp<T, K, R> {
         &self.grasp
     }
 
     /// The feed-forward holding force U_ff, base frame, N.
-    pub fn feed_forward(&self) -> [T; 4] {
+    pub fn feed_forward(&self) -> [T; R] {
         self.u_ff
     }
 
     /// One controller step for the measured state `[x, x', y, y', phi, phi']`.
-    pub fn step(&self, state: &[T; 6]) -> Result<ControlOutput<T>, StepError> {
+    pub fn step(&self, state: &[T; 6]) -> Result<ControlOutput<T, K, R>, StepError> {
         // One check of the sum (NaN and infinities propagate into it); the index only on failure.
         let total = state.iter().fold(T::zero(), |a, v| a + *v);
         if !total.is_finite() {
@@ -259,30 +385,22 @@ impl<T: Real> Controller<T> {
         // Into the object frame, where the geometry is constant.
         let [_, _, _, _, phi, _] = *state;
         let (sin, cos) = phi.sin_cos_native();
-        let a = rotate([u[0], u[1]], -sin, cos);
-        let b = rotate([u[2], u[3]], -sin, cos);
-        let fe = self.grasp.equilibrating([a[0], a[1], b[0], b[1]]);
-        let g = &self.grasp;
-        let lines = [
-            Line::new(g.normals[0], [fe[0], fe[1]], g.u),
-            Line::new(g.normals[1], [fe[2], fe[3]], [-g.u[0], -g.u[1]]),
-        ];
-        let zero = T::zero();
-        let theta_before_rad = [lines[0].angle(zero), lines[1].angle(zero)];
-        let d = self.policy.decide_prepared(&lines, &self.limits);
-        let p = self.grasp.with_internal(fe, d.k_n);
-        let back = |x: T, y: T| rotate([x, y], sin, cos);
-        let (p1, p2) = (back(p[0], p[1]), back(p[2], p[3]));
-        let (e1, e2) = (back(fe[0], fe[1]), back(fe[2], fe[3]));
+        let a = rotate_all::<T, K, R>(&u, -sin, cos);
+        let fe = self.grasp.equilibrating(a);
+        let grip = if K == 2 {
+            self.two_fingers(&fe)
+        } else {
+            self.distribute(&a, &fe)?
+        };
         let out = ControlOutput {
-            forces_n: [p1[0], p1[1], p2[0], p2[1]],
-            equilibrating_n: [e1[0], e1[1], e2[0], e2[1]],
-            k_n: d.k_n,
-            theta_before_rad,
-            theta_rad: d.theta_rad,
-            source: d.source,
-            status: d.status,
-            force_limited: d.force_limited,
+            forces_n: rotate_all::<T, K, R>(&grip.forces, sin, cos),
+            equilibrating_n: rotate_all::<T, K, R>(&fe, sin, cos),
+            k_n: grip.k_n,
+            theta_before_rad: grip.theta_before_rad,
+            theta_rad: grip.theta_rad,
+            source: grip.source,
+            status: grip.status,
+            force_limited: grip.force_limited,
         };
         // The angles are finite whenever the forces are; NaN and infinities propagate into the
         // sum, and a sum that overflows from finite forces is refused too (far out of range).
@@ -296,6 +414,132 @@ impl<T: Real> Controller<T> {
         } else {
             Err(StepError::NonFiniteOutput)
         }
+    }
+
+    /// Two fingers: the internal force k along the contact line, chosen by the grip policy in
+    /// closed form.
+    fn two_fingers(&self, fe: &[T; R]) -> Grip<T, K, R> {
+        let g = &self.grasp;
+        let n = |i: usize| g.normals.get(i).copied().unwrap_or([T::zero(); 2]);
+        let u = g.u;
+        let lines = [
+            Line::new(n(0), pair(fe, 0), u),
+            Line::new(n(1), pair(fe, 1), [-u[0], -u[1]]),
+        ];
+        let zero = T::zero();
+        let d = self.policy.decide_prepared(&lines, &self.limits);
+        let mut forces = *fe;
+        let [f1, f2] = [pair(fe, 0), pair(fe, 1)];
+        set_pair(&mut forces, 0, [f1[0] + d.k_n * u[0], f1[1] + d.k_n * u[1]]);
+        set_pair(&mut forces, 1, [f2[0] - d.k_n * u[0], f2[1] - d.k_n * u[1]]);
+        let mut theta_before_rad = [zero; K];
+        let mut theta_rad = [zero; K];
+        for (i, l) in lines.iter().enumerate() {
+            if let Some(t) = theta_before_rad.get_mut(i) {
+                *t = l.angle(zero);
+            }
+            if let (Some(t), Some(v)) = (theta_rad.get_mut(i), d.theta_rad.get(i)) {
+                *t = *v;
+            }
+        }
+        Grip {
+            forces,
+            k_n: d.k_n,
+            theta_before_rad,
+            theta_rad,
+            source: d.source,
+            status: d.status,
+            force_limited: d.force_limited,
+        }
+    }
+
+    /// More than two fingers: the forces of [`forces::distribute`] for the wrench `G a` of the
+    /// object-frame command `a`, whose equilibrating part is `fe`.
+    fn distribute(&self, a: &[T; R], fe: &[T; R]) -> Result<Grip<T, K, R>, StepError> {
+        let zero = T::zero();
+        let angles = |f: &[T; R]| {
+            let mut th = [zero; K];
+            for (i, (t, n)) in th.iter_mut().zip(self.grasp.normals.iter()).enumerate() {
+                let c = components(*n, pair(f, i));
+                *t = angle_rad(c.tangential_n, c.normal_n);
+            }
+            th
+        };
+        let theta_before_rad = angles(fe);
+        let wrench = self.grasp.wrench(*a);
+        let dist = &self.distributor;
+        // The contacts and bounds were checked when the controller was built: the wrench is the
+        // one input left, and it is not finite only when the command overflowed.
+        let solve = |objective: &Objective<T>| {
+            forces::distribute(&dist.contacts, wrench, objective, &dist.bounds).map_err(|e| match e
+            {
+                ForceError::Wrench(_) => StepError::NonFiniteOutput,
+                other => StepError::Distribution(other),
+            })
+        };
+        let least = matches!(dist.objective, Objective::LeastForce { .. });
+        let (verdict, source) = match self.policy {
+            GripPolicy::None => (None, KSource::Zero),
+            GripPolicy::MinMax | GripPolicy::PaperRule => {
+                (Some(solve(&Objective::MinMax)?), KSource::Crossing)
+            }
+            GripPolicy::LeastSqueeze if !least => {
+                (Some(solve(&Objective::MinMax)?), KSource::BestEffort)
+            }
+            GripPolicy::LeastSqueeze => match solve(&dist.objective)? {
+                v @ Verdict::Optimal(_) => (Some(v), KSource::LeastSqueeze),
+                Verdict::Infeasible(_) => (Some(solve(&Objective::MinMax)?), KSource::BestEffort),
+            },
+        };
+        let (forces, source) = match verdict {
+            None => (*fe, source),
+            Some(Verdict::Optimal(d)) => {
+                let mut f = [zero; R];
+                for (i, p) in d.forces.iter().enumerate() {
+                    set_pair(&mut f, i, *p);
+                }
+                (f, source)
+            }
+            Some(Verdict::Infeasible(_)) => (*fe, KSource::Infeasible),
+        };
+        let mut internal_sq = zero;
+        for (p, e) in forces.iter().zip(fe.iter()) {
+            internal_sq += (*p - *e) * (*p - *e);
+        }
+        let mut pushing = true;
+        let mut inside = true;
+        let mut at_limit = false;
+        let max_normal = dist.bounds.max_normal;
+        let near = max_normal * (T::one() - T::c(1e-4));
+        let unused = max_normal * T::c(UNUSED_FRACTION);
+        let mut used = 0usize;
+        for (i, n) in self.grasp.normals.iter().enumerate() {
+            let c = components(*n, pair(&forces, i));
+            if c.normal_n.abs() <= unused && c.tangential_n.abs() <= unused {
+                continue;
+            }
+            used += 1;
+            pushing &= c.normal_n > zero;
+            inside &= c.tangential_n.abs() <= self.limits.mu * c.normal_n;
+            at_limit |= c.normal_n >= near;
+        }
+        pushing &= used > 0;
+        let status = if !pushing {
+            GripStatus::Pulling
+        } else if inside {
+            GripStatus::Held
+        } else {
+            GripStatus::SlipRisk
+        };
+        Ok(Grip {
+            forces,
+            k_n: internal_sq.root(),
+            theta_before_rad,
+            theta_rad: angles(&forces),
+            source,
+            status,
+            force_limited: at_limit,
+        })
     }
 }
 

@@ -14,13 +14,14 @@ use crate::controller::ControllerSpec;
 #[allow(unused_imports)]
 use crate::policy::GripPolicy;
 
-/// A precomputed controller table and where its gain came from.
+/// A precomputed controller table of `K` fingers (two by default; `R = 2K` gain rows) and where
+/// its gain came from.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GainTable {
+pub struct GainTable<const K: usize = 2, const R: usize = 4> {
     /// FNV-1a 64 digest of the scenario values the gain was designed from.
     pub design_digest: u64,
     /// The controller, with its gain.
-    pub spec: ControllerSpec,
+    pub spec: ControllerSpec<K, R>,
 }
 
 /// The paper's section 6 scenario (`scenarios/paper.toml`).
@@ -29,5 +30,14 @@ pub const PAPER_TABLE: GainTable = include!("gains/paper.rs");
 /// The paper's controller (the spec of [`PAPER_TABLE`]).
 pub const PAPER: ControllerSpec = PAPER_TABLE.spec;
 
-/// Every table compiled in, for lookup by scenario name.
+/// Three fingers lift a part no two of them could hold (`scenarios/tripod.toml`).
+pub const TRIPOD_TABLE: GainTable<3, 6> = include!("gains/tripod.rs");
+
+/// The three-finger controller (the spec of [`TRIPOD_TABLE`]).
+pub const TRIPOD: ControllerSpec<3, 6> = TRIPOD_TABLE.spec;
+
+/// Every three-finger table compiled in, for lookup by scenario name.
+pub const ALL_3: &[GainTable<3, 6>] = &[TRIPOD_TABLE];
+
+/// Every two-finger table compiled in, for lookup by scenario name.
 pub const ALL: &[GainTable] = &[PAPER_TABLE];

@@ -1,16 +1,19 @@
 //! # grasp-core
 //!
-//! The controller core of a two-finger planar grasp, after "Optimal Control of Planar Grasping".
+//! The controller core of a planar grasp with two fingers, after "Optimal Control of Planar
+//! Grasping", and with up to [`forces::MAX_FINGERS`] (the const generic `K` of the model, the
+//! grasp and the controller; two by default).
 //! `no_std`, allocation-free and panic-free on fixed-size arrays; generic over `f32` (Cortex-M4F)
 //! and `f64` (host).
 //!
 //! The data path reads top to bottom, one module per step:
 //!
-//! 1. [`model`]: the planar object, its environment and the two contacts; the linear model A, B.
+//! 1. [`model`]: the planar object, its environment and the k contacts; the linear model A, B.
 //! 2. [`grasp`]: the grasp matrix G, its pseudo-inverse and the internal-force direction.
 //! 3. [`friction`]: friction angles of a fingertip force against the contact normal.
 //! 4. [`minmax`]: the exact two-finger min-max of the friction angles over the internal force k.
-//! 5. [`policy`]: grip policies that choose k (paper rule, exact min-max, least squeeze).
+//! 5. [`policy`]: grip policies that choose k (paper rule, exact min-max, least squeeze); with
+//!    more than two fingers, [`forces`]: the force distribution (min-max, least force).
 //! 6. [`controller`]: U = U_ff - K (X - X_target), equilibrating part, internal force, command.
 //!
 //! Gains come precomputed from the host ([`gains`]): nothing here solves a Riccati equation.

@@ -664,7 +664,7 @@ mod tests {
     #[test]
     fn optimum_equalises_angles_in_the_paper_steady_state() {
         let m = crate::gains::PAPER.model::<f64>().unwrap();
-        let g = crate::grasp::Grasp::new(&m).unwrap();
+        let g = crate::grasp::Grasp::<f64>::new(&m).unwrap();
         let fe = g.min_norm_forces([15.0 * 0.3345, 12.0 * 0.4456, 0.0]);
         let r = [m.contacts[0].position_m, m.contacts[1].position_m];
         let n = [m.contacts[0].normal, m.contacts[1].normal];

@@ -1,7 +1,8 @@
-//! The planar object, its environment and the two contacts (paper eq 2, 19-23).
+//! The planar object, its environment and its contacts (paper eq 2, 19-23): two in the paper,
+//! `K` in `2..=`[`MAX_FINGERS`] here.
 //!
 //! State `X = [x, x', y, y', phi, phi']` (m, m/s, m, m/s, rad, rad/s), input
-//! `U = [f1x, f1y, f2x, f2y]` (N, base frame). The object obeys `M X'' + Ks (X - Xr) = G f_c`
+//! `U = [f1x, f1y, ..., fKx, fKy]` (N, base frame). The object obeys `M X'' + Ks (X - Xr) = G f_c`
 //! (eq 19). Two printing errors of the paper are corrected here (NOTES.md notes 1 and 2):
 //!
 //! * eq 21 prints `+K/m` in A; a spring that pulls the object back to its rest pose gives `-K/m`,
@@ -34,14 +35,37 @@ pub struct Contact<T> {
     pub normal: [T; 2],
 }
 
-/// The object held by two fingers, with the friction coefficient of both contacts.
+pub use crate::forces::MAX_FINGERS;
+
+/// `contacts[i].position_m` for `i < MAX_FINGERS`: the field names of errors.
+const POSITION_FIELDS: [&str; MAX_FINGERS] = [
+    "contacts[0].position_m",
+    "contacts[1].position_m",
+    "contacts[2].position_m",
+    "contacts[3].position_m",
+    "contacts[4].position_m",
+    "contacts[5].position_m",
+];
+
+/// `contacts[i].normal` for `i < MAX_FINGERS`.
+const NORMAL_FIELDS: [&str; MAX_FINGERS] = [
+    "contacts[0].normal",
+    "contacts[1].normal",
+    "contacts[2].normal",
+    "contacts[3].normal",
+    "contacts[4].normal",
+    "contacts[5].normal",
+];
+
+/// The object held by `K` fingers (two by default, as in the paper), with the friction
+/// coefficient of every contact. `K` is checked at compile time: `2 <= K <= MAX_FINGERS`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct GraspModel<T> {
+pub struct GraspModel<T, const K: usize = 2> {
     /// The object and its environment.
     pub object: Object<T>,
-    /// The two contacts; normals are unit vectors once built.
-    pub contacts: [Contact<T>; 2],
-    /// Coulomb friction coefficient of both contacts (> 0).
+    /// The contacts; normals are unit vectors once built.
+    pub contacts: [Contact<T>; K],
+    /// Coulomb friction coefficient of every contact (> 0).
     pub mu: T,
 }
 
@@ -52,9 +76,10 @@ pub enum ModelError {
     NonFinite(&'static str),
     /// A field must be strictly positive.
     NotPositive(&'static str),
-    /// A contact normal has zero length (index 0 or 1).
+    /// A contact normal has zero length (its index).
     ZeroNormal(usize),
-    /// The two contact points coincide: the internal-force direction is undefined.
+    /// Two contact points coincide: for two fingers the internal-force direction is
+    /// undefined, and for more the grasp matrix loses rank if all the others coincide too.
     CoincidentContacts,
 }
 
@@ -66,7 +91,7 @@ impl core::fmt::Display for ModelError {
             Self::ZeroNormal(i) => write!(f, "contacts[{i}].normal: must not be the zero vector"),
             Self::CoincidentContacts => write!(
                 f,
-                "contacts: the two contact points coincide, so the internal-force direction is undefined"
+                "contacts: two contact points coincide (for two fingers the internal-force direction is undefined)"
             ),
         }
     }
@@ -90,10 +115,16 @@ fn positive<T: Real>(v: T, field: &'static str) -> Result<T, ModelError> {
     }
 }
 
-impl<T: Real> GraspModel<T> {
+impl<T: Real, const K: usize> GraspModel<T, K> {
     /// Validates and builds a model: finite numbers, positive mass, inertia and friction,
-    /// non-zero normals (normalised here), distinct contact points.
-    pub fn new(object: Object<T>, contacts: [Contact<T>; 2], mu: T) -> Result<Self, ModelError> {
+    /// non-zero normals (normalised here), pairwise distinct contact points.
+    pub fn new(object: Object<T>, contacts: [Contact<T>; K], mu: T) -> Result<Self, ModelError> {
+        const {
+            assert!(
+                K >= 2 && K <= MAX_FINGERS,
+                "a grasp has 2 to MAX_FINGERS contacts"
+            )
+        };
         positive(object.mass_kg, "object.mass_kg")?;
         positive(object.inertia_kg_m2, "object.inertia_kg_m2")?;
         for s in object.stiffness {
@@ -105,11 +136,8 @@ impl<T: Real> GraspModel<T> {
         positive(mu, "friction.mu")?;
         let mut built = contacts;
         for (i, c) in built.iter_mut().enumerate() {
-            let (pos, nrm) = if i == 0 {
-                ("contacts[0].position_m", "contacts[0].normal")
-            } else {
-                ("contacts[1].position_m", "contacts[1].normal")
-            };
+            let pos = POSITION_FIELDS.get(i).copied().unwrap_or("contacts");
+            let nrm = NORMAL_FIELDS.get(i).copied().unwrap_or("contacts");
             finite(c.position_m[0], pos)?;
             finite(c.position_m[1], pos)?;
             finite(c.normal[0], nrm)?;
@@ -120,13 +148,16 @@ impl<T: Real> GraspModel<T> {
             }
             c.normal = [c.normal[0] / len, c.normal[1] / len];
         }
-        let [c1, c2] = built;
-        let d = [
-            c1.position_m[0] - c2.position_m[0],
-            c1.position_m[1] - c2.position_m[1],
-        ];
-        if !is_positive(norm(d)) {
-            return Err(ModelError::CoincidentContacts);
+        for (i, a) in built.iter().enumerate() {
+            for b in built.iter().skip(i + 1) {
+                let d = [
+                    a.position_m[0] - b.position_m[0],
+                    a.position_m[1] - b.position_m[1],
+                ];
+                if !is_positive(norm(d)) {
+                    return Err(ModelError::CoincidentContacts);
+                }
+            }
         }
         Ok(Self {
             object,
@@ -135,9 +166,9 @@ impl<T: Real> GraspModel<T> {
         })
     }
 
-    /// The linear model `X' = A X + B U` about the rest pose with the object at phi = 0
-    /// (eq 19 with eq 21-22 corrected as the module doc says). Row-major arrays.
-    pub fn state_matrices(&self) -> ([[T; 6]; 6], [[T; 4]; 6]) {
+    /// The state matrix A of `X' = A X + B U` about the rest pose (eq 19 with eq 21 corrected
+    /// as the module doc says). Row-major.
+    pub fn state_matrix(&self) -> [[T; 6]; 6] {
         let o = &self.object;
         let z = T::zero();
         let one = T::one();
@@ -148,21 +179,22 @@ impl<T: Real> GraspModel<T> {
         a[1][0] = -o.stiffness[0] / o.mass_kg;
         a[3][2] = -o.stiffness[1] / o.mass_kg;
         a[5][4] = -o.stiffness[2] / o.inertia_kg_m2;
-        let mut b = [[z; 4]; 6];
-        let im = one / o.mass_kg;
-        b[1][0] = im;
-        b[1][2] = im;
-        b[3][1] = im;
-        b[3][3] = im;
-        let [c1, c2] = self.contacts;
-        let ii = one / o.inertia_kg_m2;
-        b[5] = [
-            -c1.position_m[1] * ii,
-            c1.position_m[0] * ii,
-            -c2.position_m[1] * ii,
-            c2.position_m[0] * ii,
-        ];
-        (a, b)
+        a
+    }
+
+    /// The input matrix B (6 x 2K) with the object at phi = 0 (eq 22 corrected), as the two
+    /// columns of each finger: `columns[i][0]` multiplies `f_ix`, `columns[i][1]` `f_iy`.
+    pub fn input_columns(&self) -> [[[T; 6]; 2]; K] {
+        let o = &self.object;
+        let z = T::zero();
+        let im = T::one() / o.mass_kg;
+        let ii = T::one() / o.inertia_kg_m2;
+        self.contacts.map(|c| {
+            [
+                [z, im, z, z, z, -c.position_m[1] * ii],
+                [z, z, z, im, z, c.position_m[0] * ii],
+            ]
+        })
     }
 
     /// The wrench `[Fx N, Fy N, tau N m]` that holds the object still at `pose` against the
@@ -174,6 +206,25 @@ impl<T: Real> GraspModel<T> {
             o.stiffness[1] * (pose[1] - o.rest_pose[1]),
             o.stiffness[2] * (pose[2] - o.rest_pose[2]),
         ]
+    }
+}
+
+impl<T: Real> GraspModel<T, 2> {
+    /// The linear model `X' = A X + B U` of the two-finger grasp about the rest pose with the
+    /// object at phi = 0 (eq 19 with eq 21-22 corrected as the module doc says). Row-major
+    /// arrays: [`Self::state_matrix`] and [`Self::input_columns`] as a 6x4 matrix.
+    pub fn state_matrices(&self) -> ([[T; 6]; 6], [[T; 4]; 6]) {
+        let mut b = [[T::zero(); 4]; 6];
+        for (f, cols) in self.input_columns().iter().enumerate() {
+            for (j, col) in cols.iter().enumerate() {
+                for (row, v) in b.iter_mut().zip(col.iter()) {
+                    if let Some(dst) = row.get_mut(2 * f + j) {
+                        *dst = *v;
+                    }
+                }
+            }
+        }
+        (self.state_matrix(), b)
     }
 }
 

@@ -150,17 +150,20 @@ impl<T: Real> GripLimits<T> {
 pub enum KSource {
     /// No internal force requested (policy None).
     Zero = 0,
-    /// A crossing of eq 12 (paper rule or min-max optimum).
+    /// A crossing of eq 12 (paper rule or min-max optimum); with more than two fingers, the
+    /// min-max optimum of [`crate::forces::distribute`].
     Crossing = 1,
     /// The min-max infimum is a limit: k at the force limit in its direction.
     Limit = 2,
     /// Paper rule: neither quadratic had a real root; k = 0.
     NoRoot = 3,
-    /// Least squeeze: the admissible point nearest to zero.
+    /// Least squeeze: the admissible point nearest to zero; with more than two fingers, the
+    /// least total normal force within the margin.
     LeastSqueeze = 4,
     /// No k within the limits meets the margin: the best available (min-max within the limit).
     BestEffort = 5,
-    /// No k makes both fingers push: k = 0.
+    /// No k makes both fingers push: k = 0. With more than two fingers: no force within the
+    /// normal-force bounds balances the wrench, and the command is the equilibrating force.
     Infeasible = 6,
 }
 

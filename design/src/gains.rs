@@ -40,8 +40,8 @@ pub struct Design {
     pub problem: LqrProblem,
     /// The verified solution.
     pub solution: LqrSolution,
-    /// K as a fixed 4x6 array, row-major.
-    pub gain: [[f64; 6]; 4],
+    /// K, 2k x 6 for k contacts, row-major.
+    pub gain: Vec<[f64; 6]>,
 }
 
 fn dmat<const R: usize, const C: usize>(m: &[[f64; C]; R]) -> DMatrix<f64> {
@@ -69,9 +69,11 @@ pub fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>, DMatri
 
 /// Designs and verifies the gain of a scenario.
 pub fn design(s: &Scenario) -> Result<Design, GainError> {
-    let model = s.model().map_err(|e| GainError::Model(e.to_string()))?;
-    let (a, b) = model.state_matrices();
-    let (mut a, mut b) = (dmat(&a), dmat(&b));
+    let (a, columns) = s
+        .linear_model()
+        .map_err(|e| GainError::Model(e.to_string()))?;
+    let mut a = dmat(&a);
+    let mut b = DMatrix::from_fn(6, columns.len(), |r, c| columns[c][r]);
     let discrete = s.lqr.design == GainDesign::Discrete;
     if discrete {
         (a, b) = zoh(&a, &b, s.period_s());
@@ -85,12 +87,9 @@ pub fn design(s: &Scenario) -> Result<Design, GainError> {
         discrete,
     };
     let solution = lqr::solve(&problem).map_err(GainError::Lqr)?;
-    let mut gain = [[0.0; 6]; 4];
-    for (i, row) in gain.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = solution.k[(i, j)];
-        }
-    }
+    let gain = (0..solution.k.nrows())
+        .map(|i| std::array::from_fn(|j| solution.k[(i, j)]))
+        .collect();
     Ok(Design {
         problem,
         solution,
@@ -98,9 +97,12 @@ pub fn design(s: &Scenario) -> Result<Design, GainError> {
     })
 }
 
-/// The Rust source of the scenario's `ControllerSpec`, as committed in `core/src/gains/`.
-pub fn rust_table(s: &Scenario, gain: &[[f64; 6]; 4]) -> String {
-    let spec = s.spec(*gain);
+/// The Rust source of the scenario's `ControllerSpec` (of its k fingers), as committed in
+/// `core/src/gains/`.
+pub fn rust_table(s: &Scenario, gain: &[[f64; 6]]) -> String {
+    let spec = s.spec([[0.0; 6]; 4]);
+    let contacts_m: Vec<[f64; 2]> = s.contacts.iter().map(|c| c.position_m).collect();
+    let normals: Vec<[f64; 2]> = s.contacts.iter().map(|c| c.normal).collect();
     let mut o = String::new();
     let src = format!("scenarios/{}.toml", s.name);
     let _ = writeln!(
@@ -115,11 +117,11 @@ pub fn rust_table(s: &Scenario, gain: &[[f64; 6]; 4]) -> String {
     let _ = writeln!(o, "        inertia_kg_m2: {:?},", spec.inertia_kg_m2);
     let _ = writeln!(o, "        stiffness: {:?},", spec.stiffness);
     let _ = writeln!(o, "        rest_pose: {:?},", spec.rest_pose);
-    let _ = writeln!(o, "        contacts_m: {:?},", spec.contacts_m);
-    let _ = writeln!(o, "        normals: {:?},", spec.normals);
+    let _ = writeln!(o, "        contacts_m: {contacts_m:?},");
+    let _ = writeln!(o, "        normals: {normals:?},");
     let _ = writeln!(o, "        mu: {:?},", spec.mu);
     let _ = writeln!(o, "        gain: [");
-    for row in &spec.gain {
+    for row in gain {
         let _ = writeln!(o, "            {row:?},");
     }
     let _ = writeln!(o, "        ],");
@@ -142,7 +144,7 @@ pub fn gains_file(s: &Scenario, d: &Design) -> GainsFile {
         design_digest: digest_hex(s.design_digest()),
         design: s.lqr.design,
         rate_hz: s.control.rate_hz,
-        gain: d.gain,
+        gain: d.gain.clone(),
         poles: d.solution.poles.iter().map(|p| [p.re, p.im]).collect(),
         residual: d.solution.residual,
     }

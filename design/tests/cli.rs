@@ -147,13 +147,14 @@ fn gains_out_writes_a_gains_file_that_resolves_for_its_scenario_only() {
     assert!(g.poles.iter().all(|p| p[0] < 0.0));
     assert!(g.residual < 1e-10);
     let s = grasp_config::Scenario::load(&path).unwrap();
-    let (gain, _) = grasp_config::gains::resolve(&s, &path, Some(&file), &[]).unwrap();
-    assert_eq!(gain, g.gain);
+    let none: &[grasp_core::gains::GainTable] = &[];
+    let (gain, _) = grasp_config::gains::resolve(&s, &path, Some(&file), none).unwrap();
+    assert_eq!(gain.to_vec(), g.gain);
     let text = std::fs::read_to_string(&path)
         .unwrap()
         .replace("[15.0, 12.0, 0.3881]", "[15.0, 12.0, 0.4]");
     let changed = grasp_config::Scenario::parse(&text).unwrap();
-    assert!(grasp_config::gains::resolve(&changed, &path, Some(&file), &[]).is_err());
+    assert!(grasp_config::gains::resolve(&changed, &path, Some(&file), none).is_err());
     // --out and --rust exclude each other; --out needs a value.
     let both = run(
         &[

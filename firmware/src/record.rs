@@ -71,6 +71,7 @@ pub fn encode(result: &Result<ControlOutput<f32>, StepError>) -> [u32; WORDS] {
             let code = match e {
                 StepError::NonFiniteState { index } => 0x10 | (*index as u32 & 0x0f),
                 StepError::NonFiniteOutput => 0x20,
+                StepError::Distribution(_) => 0x30,
             };
             w[WORDS - 1] = 0xFF00_0000 | code;
         }

@@ -285,6 +285,7 @@ pub fn controller_step(data: &[u8]) {
             Err(StepError::NonFiniteOutput) => {
                 assert!(state.iter().all(|v| v.is_finite()), "wrong refusal reason");
             }
+            Err(e @ StepError::Distribution(_)) => panic!("two fingers never distribute: {e}"),
         }
     }
     if let Ok(c) = Controller::<f32>::with_policy(&spec, policy) {
@@ -293,6 +294,7 @@ pub fn controller_step(data: &[u8]) {
             Ok(o) => assert!(o.forces_n.iter().all(|v| v.is_finite()) && o.k_n.is_finite()),
             Err(StepError::NonFiniteState { index }) => assert!(!s32[index].is_finite()),
             Err(StepError::NonFiniteOutput) => assert!(s32.iter().all(|v| v.is_finite())),
+            Err(e @ StepError::Distribution(_)) => panic!("two fingers never distribute: {e}"),
         }
     }
 }

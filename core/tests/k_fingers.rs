@@ -1,0 +1,152 @@
+//! The controller with three fingers (scenarios/tripod.toml, compiled in as
+//! `gains::TRIPOD`): the command balances the LQR wrench exactly, keeps every normal force
+//! within the limit, and drives the linear model to the target; f32 agrees with f64.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+
+use grasp_core::controller::{ConfigError, Controller};
+use grasp_core::forces::{distribute, Contact, NormalBounds, Objective, Verdict};
+use grasp_core::gains::TRIPOD;
+use grasp_core::policy::{GripPolicy, GripStatus, KSource};
+
+/// Normal and tangential components of finger i's force (object frame = base frame at phi 0).
+fn components(i: usize, f: &[f64; 6]) -> (f64, f64) {
+    let n = TRIPOD.normals[i];
+    let (fx, fy) = (f[2 * i], f[2 * i + 1]);
+    (n[0] * fx + n[1] * fy, -n[1] * fx + n[0] * fy)
+}
+
+fn wrench(f: &[f64; 6]) -> [f64; 3] {
+    let mut w = [0.0; 3];
+    for (i, r) in TRIPOD.contacts_m.iter().enumerate() {
+        let (fx, fy) = (f[2 * i], f[2 * i + 1]);
+        w[0] += fx;
+        w[1] += fy;
+        w[2] += r[0] * fy - r[1] * fx;
+    }
+    w
+}
+
+#[test]
+fn at_the_target_three_fingers_hold_the_load_no_pair_could() {
+    let sut = Controller::<f64, 3, 6>::new(&TRIPOD).unwrap();
+    let out = sut.step(&TRIPOD.target).unwrap();
+    let w = wrench(&out.forces_n);
+    assert!(
+        (w[0]).abs() < 1e-9 && (w[1] - 9.0).abs() < 1e-9 && w[2].abs() < 1e-9,
+        "{w:?}"
+    );
+    assert_eq!(out.source, KSource::LeastSqueeze);
+    assert_eq!(out.status, GripStatus::Held);
+    let alpha = TRIPOD.mu.atan() - TRIPOD.margin_rad;
+    for i in 0..3 {
+        let (n, t) = components(i, &out.forces_n);
+        assert!(
+            n > 0.0 && n <= TRIPOD.max_grip_force_n + 1e-9,
+            "finger {i}: {n}"
+        );
+        assert!(t.abs() <= alpha.tan() * n + 1e-9, "finger {i}: {t} {n}");
+        assert!(out.theta_rad[i] <= alpha + 1e-9);
+    }
+    // The bottom finger at its limit: the least total normal force uses it first.
+    assert!((components(0, &out.forces_n).0 - 6.0).abs() < 1e-6);
+    assert!(out.force_limited);
+    // The internal force is the part the distribution added to the equilibrating force.
+    let d: f64 = out
+        .forces_n
+        .iter()
+        .zip(out.equilibrating_n)
+        .map(|(p, e)| (p - e) * (p - e))
+        .sum();
+    assert!((out.k_n - d.sqrt()).abs() < 1e-12 && out.k_n > 0.1);
+    // Without internal force the side fingers would not press at all: they would lose contact.
+    assert!(out.theta_before_rad[1] >= core::f64::consts::FRAC_PI_2 - 1e-9);
+}
+
+#[test]
+fn min_max_and_none_policies_with_three_fingers() {
+    let c = |p| Controller::<f64, 3, 6>::with_policy(&TRIPOD, p).unwrap();
+    let x = TRIPOD.target;
+    let mm = c(GripPolicy::MinMax).step(&x).unwrap();
+    assert_eq!(mm.source, KSource::Crossing);
+    let contacts: [Contact<f64>; 3] = core::array::from_fn(|i| Contact {
+        r: TRIPOD.contacts_m[i],
+        n: TRIPOD.normals[i],
+    });
+    let bounds = NormalBounds {
+        min_normal: 0.0,
+        max_normal: TRIPOD.max_grip_force_n,
+    };
+    let Verdict::Optimal(want) =
+        distribute(&contacts, [0.0, 9.0, 0.0], &Objective::MinMax, &bounds).unwrap()
+    else {
+        panic!("min-max infeasible at the target");
+    };
+    let got = mm.theta_rad.iter().fold(0.0f64, |m, v| m.max(*v));
+    assert!(
+        (got - want.theta_max_rad).abs() < 1e-9,
+        "{got} vs {}",
+        want.theta_max_rad
+    );
+    let ls = c(GripPolicy::LeastSqueeze).step(&x).unwrap();
+    let ls_max = ls.theta_rad.iter().fold(0.0f64, |m, v| m.max(*v));
+    assert!(got <= ls_max + 1e-9);
+    let none = c(GripPolicy::None).step(&x).unwrap();
+    assert_eq!(none.source, KSource::Zero);
+    assert_eq!(none.forces_n, none.equilibrating_n);
+    assert_eq!(none.k_n, 0.0);
+    assert_eq!(none.status, GripStatus::Pulling);
+    assert_eq!(
+        Controller::<f64, 3, 6>::with_policy(&TRIPOD, GripPolicy::PaperRule),
+        Err(ConfigError::Field("grip.policy"))
+    );
+}
+
+/// `X' = A X + B U` with the three fingers' B at phi = 0 and the springs in A.
+fn deriv(x: &[f64; 6], u: &[f64; 6]) -> [f64; 6] {
+    let m = TRIPOD.mass_kg;
+    let i = TRIPOD.inertia_kg_m2;
+    let k = TRIPOD.stiffness;
+    let w = wrench(u);
+    [
+        x[1],
+        (w[0] - k[0] * x[0]) / m,
+        x[3],
+        (w[1] - k[1] * x[2]) / m,
+        x[5],
+        (w[2] - k[2] * x[4]) / i,
+    ]
+}
+
+#[test]
+fn the_closed_loop_lifts_the_part_to_the_target_and_f32_agrees() {
+    let c64 = Controller::<f64, 3, 6>::new(&TRIPOD).unwrap();
+    let c32 = Controller::<f32, 3, 6>::new(&TRIPOD).unwrap();
+    let dt = 1.0 / TRIPOD.rate_hz;
+    let mut x = TRIPOD.initial_state;
+    let mut held = 0;
+    let mut worst = 0.0f64;
+    let steps = 3000;
+    for _ in 0..steps {
+        let o = c64.step(&x).unwrap();
+        let o32 = c32.step(&x.map(|v| v as f32)).unwrap();
+        let scale = o.forces_n.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        for (p, q) in o.forces_n.iter().zip(o32.forces_n) {
+            worst = worst.max((p - f64::from(q)).abs() / scale);
+        }
+        assert_ne!(o.status, GripStatus::Pulling, "at {x:?}");
+        held += usize::from(o.status == GripStatus::Held);
+        // Ten Euler sub-steps per period with the command held (zero-order hold).
+        for _ in 0..10 {
+            let d = deriv(&x, &o.forces_n);
+            for (xi, di) in x.iter_mut().zip(d) {
+                *xi += di * dt / 10.0;
+            }
+        }
+    }
+    println!("tripod closed loop: {held}/{steps} periods held, worst f32 force difference {worst:.2e} of the largest force");
+    for (a, b) in x.iter().zip(TRIPOD.target) {
+        assert!((a - b).abs() < 1e-3, "{x:?}");
+    }
+    assert_eq!(held, steps);
+    assert!(worst < 1e-3, "{worst}");
+}
