@@ -116,6 +116,13 @@ fn main() -> ExitCode {
         Ok(s) => s,
         Err(e) => return refuse(e),
     };
+    if scenario.fingers() != 2 {
+        return refuse(format_args!(
+            "contacts: scenario '{}' has {} contacts, plant-sim simulates 2",
+            scenario.name,
+            scenario.fingers()
+        ));
+    }
     if let Some(d) = a.duration_s {
         if let Err(e) = seconds("--duration-s", d, Zero::Refused) {
             return refuse(e);

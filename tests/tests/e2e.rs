@@ -275,6 +275,27 @@ fn a_bad_scenario_file_is_refused_naming_the_field() {
     }
 }
 
+#[test]
+fn a_three_finger_scenario_is_refused_by_the_two_finger_processes_naming_the_contacts() {
+    // scenarios/tripod.toml is a valid scenario (grasp-design designs its gain), but rt-loop and
+    // plant-sim run two fingers: each refuses it in one line instead of using two contacts.
+    let tripod = root().join("scenarios/tripod.toml");
+    let err = refused_start(&[tripod.as_os_str()]);
+    assert!(
+        err.contains("contacts: scenario 'tripod' has 3 contacts, this program runs 2 fingers"),
+        "{err}"
+    );
+    let mut cmd = Command::new(bin("plant-sim"));
+    cmd.arg(&tripod).args(["--run-id", "never-started"]);
+    let o = Guard::spawn("plant-sim", cmd).wait(Duration::from_secs(20));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(o.status, &o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("contacts: scenario 'tripod' has 3 contacts, plant-sim simulates 2"),
+        "{err}"
+    );
+}
+
 /// rt-loop's one line on stderr and its exit status, for a start that must be refused.
 fn refused_start(args: &[&std::ffi::OsStr]) -> String {
     let mut cmd = Command::new(bin("rt-loop"));
