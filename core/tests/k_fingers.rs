@@ -150,3 +150,84 @@ fn the_closed_loop_lifts_the_part_to_the_target_and_f32_agrees() {
     assert_eq!(held, steps);
     assert!(worst < 1e-3, "{worst}");
 }
+
+/// A spec of `K` fingers on a circle of 30 mm around the centre of mass, normals inward, with
+/// the tripod's object and limits and a load of (1.5, 3) N at the target (the gain does not act
+/// at the target).
+fn ring<const K: usize, const R: usize>() -> grasp_core::controller::ControllerSpec<K, R> {
+    let mut contacts_m = [[0.0; 2]; K];
+    let mut normals = [[0.0; 2]; K];
+    for i in 0..K {
+        // From the bottom (-90 degrees), evenly spaced.
+        let a = -core::f64::consts::FRAC_PI_2 + 2.0 * core::f64::consts::PI * i as f64 / K as f64;
+        contacts_m[i] = [0.03 * a.cos(), 0.03 * a.sin()];
+        normals[i] = [-a.cos(), -a.sin()];
+    }
+    grasp_core::controller::ControllerSpec {
+        name: "ring",
+        mass_kg: TRIPOD.mass_kg,
+        inertia_kg_m2: TRIPOD.inertia_kg_m2,
+        stiffness: [15.0, 30.0, TRIPOD.stiffness[2]],
+        rest_pose: TRIPOD.rest_pose,
+        contacts_m,
+        normals,
+        mu: TRIPOD.mu,
+        gain: [[0.0; 6]; R],
+        target: [0.1, 0.0, 0.1, 0.0, 0.0, 0.0],
+        initial_state: TRIPOD.initial_state,
+        policy: GripPolicy::LeastSqueeze,
+        margin_rad: TRIPOD.margin_rad,
+        max_grip_force_n: TRIPOD.max_grip_force_n,
+        rate_hz: TRIPOD.rate_hz,
+    }
+}
+
+fn ring_holds<const K: usize, const R: usize>() {
+    let spec = ring::<K, R>();
+    for policy in [GripPolicy::LeastSqueeze, GripPolicy::MinMax] {
+        {
+            let sut = Controller::<f64, K, R>::with_policy(&spec, policy).unwrap();
+            let out = sut.step(&spec.target).unwrap();
+            let mut w = [0.0; 3];
+            for i in 0..K {
+                let (fx, fy) = (out.forces_n[2 * i], out.forces_n[2 * i + 1]);
+                let r = spec.contacts_m[i];
+                w[0] += fx;
+                w[1] += fy;
+                w[2] += r[0] * fy - r[1] * fx;
+                let n = spec.normals[i];
+                let normal = n[0] * fx + n[1] * fy;
+                assert!(
+                    (-1e-9..=spec.max_grip_force_n + 1e-9).contains(&normal),
+                    "K {K} {policy:?} finger {i}: {normal}"
+                );
+            }
+            // Equilibrium to the linear programs' feasibility tolerance (about 1e-9 of the
+            // force limit).
+            assert!(
+                (w[0] - 1.5).abs() < 1e-7 && (w[1] - 3.0).abs() < 1e-7 && w[2].abs() < 1e-9,
+                "K {K} {policy:?}: {w:?}"
+            );
+            assert_eq!(out.status, GripStatus::Held, "K {K} {policy:?}");
+        }
+        // f32 gives the same status and forces to f32 precision.
+        let a = Controller::<f64, K, R>::with_policy(&spec, policy).unwrap();
+        let b = Controller::<f32, K, R>::with_policy(&spec, policy).unwrap();
+        let (oa, ob) = (
+            a.step(&spec.target).unwrap(),
+            b.step(&spec.target.map(|v| v as f32)).unwrap(),
+        );
+        assert_eq!(oa.status, ob.status, "K {K} {policy:?}");
+        let wa: f64 = (0..K).map(|i| oa.forces_n[2 * i + 1]).sum();
+        let wb: f64 = (0..K).map(|i| f64::from(ob.forces_n[2 * i + 1])).sum();
+        assert!((wa - wb).abs() < 1e-4, "K {K} {policy:?}: {wa} vs {wb}");
+    }
+}
+
+#[test]
+fn four_five_and_six_fingers_on_a_ring_hold_the_load_within_the_limit() {
+    ring_holds::<3, 6>();
+    ring_holds::<4, 8>();
+    ring_holds::<5, 10>();
+    ring_holds::<6, 12>();
+}
