@@ -126,7 +126,12 @@ fn the_closed_loop_lifts_the_part_to_the_target_and_f32_agrees() {
     let mut held = 0;
     let mut worst = 0.0f64;
     let steps = 3000;
-    for _ in 0..steps {
+    let mut settled_at = 0;
+    let mut peak_normal = 0.0f64;
+    for n in 0..steps {
+        if (x[2] - TRIPOD.target[2]).abs() > 0.002 {
+            settled_at = n + 1;
+        }
         let o = c64.step(&x).unwrap();
         let o32 = c32.step(&x.map(|v| v as f32)).unwrap();
         let scale = o.forces_n.iter().fold(1.0f64, |m, v| m.max(v.abs()));
@@ -135,6 +140,9 @@ fn the_closed_loop_lifts_the_part_to_the_target_and_f32_agrees() {
         }
         assert_ne!(o.status, GripStatus::Pulling, "at {x:?}");
         held += usize::from(o.status == GripStatus::Held);
+        for i in 0..3 {
+            peak_normal = peak_normal.max(components(i, &o.forces_n).0);
+        }
         // Ten Euler sub-steps per period with the command held (zero-order hold).
         for _ in 0..10 {
             let d = deriv(&x, &o.forces_n);
@@ -143,7 +151,12 @@ fn the_closed_loop_lifts_the_part_to_the_target_and_f32_agrees() {
             }
         }
     }
-    println!("tripod closed loop: {held}/{steps} periods held, worst f32 force difference {worst:.2e} of the largest force");
+    println!(
+        "tripod closed loop: {held}/{steps} periods held, y within 2 mm of the target from {:.3} s, \
+         peak normal force {peak_normal:.3} N, worst f32 force difference {worst:.2e} of the largest force",
+        settled_at as f64 * dt
+    );
+    assert!(peak_normal <= TRIPOD.max_grip_force_n + 1e-9);
     for (a, b) in x.iter().zip(TRIPOD.target) {
         assert!((a - b).abs() < 1e-3, "{x:?}");
     }
