@@ -198,14 +198,6 @@ pub struct ControlOutput<T, const K: usize = 2, const R: usize = 4> {
 /// ([`crate::friction`]).
 pub const UNUSED_FRACTION: f64 = 1e-9;
 
-/// The constant data of the k > 2 finger distribution.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Distributor<T, const K: usize> {
-    contacts: [ForceContact<T>; K],
-    objective: Objective<T>,
-    bounds: NormalBounds<T>,
-}
-
 /// The controller: constant data only, so `step` takes `&self`. `K` fingers (two by default)
 /// and `R = 2K` force components, checked at compile time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -216,7 +208,8 @@ pub struct Controller<T, const K: usize = 2, const R: usize = 4> {
     grasp: Grasp<T, K, R>,
     policy: GripPolicy,
     limits: PreparedLimits<T>,
-    distributor: Distributor<T, K>,
+    /// The friction margin of the least squeeze, radians (the least force of k > 2 fingers).
+    margin_rad: T,
 }
 
 /// `v[2i], v[2i+1]`, zero out of range (never panics).
@@ -307,42 +300,14 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
         let f = rotate([w[0], w[1]], -s, c);
         let ff_obj = grasp.min_norm_forces([f[0], f[1], w[2]]);
         let u_ff = rotate_all::<T, K, R>(&ff_obj, s, c);
-        let mut contacts = [ForceContact {
-            r: [T::zero(); 2],
-            n: [T::zero(); 2],
-        }; K];
-        for ((dst, r), n) in contacts
-            .iter_mut()
-            .zip(grasp.positions_m.iter())
-            .zip(grasp.normals.iter())
-        {
-            *dst = ForceContact { r: *r, n: *n };
-        }
-        let prepared = PreparedLimits::new(&limits);
-        // A margin that leaves no cone has no least force: the least squeeze falls back to the
-        // min-max at every step, as for two fingers.
-        let objective = match (policy, prepared.margin_tan) {
-            (GripPolicy::LeastSqueeze, Some(_)) => Objective::LeastForce {
-                mu: limits.mu,
-                margin_rad: limits.margin_rad,
-            },
-            _ => Objective::MinMax,
-        };
         Ok(Self {
             gain,
             target,
             u_ff,
             grasp,
             policy,
-            limits: prepared,
-            distributor: Distributor {
-                contacts,
-                objective,
-                bounds: NormalBounds {
-                    min_normal: T::zero(),
-                    max_normal: limits.max_grip_force_n,
-                },
-            },
+            limits: PreparedLimits::new(&limits),
+            margin_rad: limits.margin_rad,
         })
     }
 
@@ -467,26 +432,45 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
         };
         let theta_before_rad = angles(fe);
         let wrench = self.grasp.wrench(*a);
-        let dist = &self.distributor;
+        let g = &self.grasp;
+        let mut contacts = [ForceContact {
+            r: [zero; 2],
+            n: [zero; 2],
+        }; K];
+        for ((dst, r), n) in contacts
+            .iter_mut()
+            .zip(g.positions_m.iter())
+            .zip(g.normals.iter())
+        {
+            *dst = ForceContact { r: *r, n: *n };
+        }
+        let bounds = NormalBounds {
+            min_normal: zero,
+            max_normal: self.limits.max_grip_force_n,
+        };
         // The contacts and bounds were checked when the controller was built: the wrench is the
         // one input left, and it is not finite only when the command overflowed.
         let solve = |objective: &Objective<T>| {
-            forces::distribute(&dist.contacts, wrench, objective, &dist.bounds).map_err(|e| match e
-            {
+            forces::distribute(&contacts, wrench, objective, &bounds).map_err(|e| match e {
                 ForceError::Wrench(_) => StepError::NonFiniteOutput,
                 other => StepError::Distribution(other),
             })
         };
-        let least = matches!(dist.objective, Objective::LeastForce { .. });
+        let least = Objective::LeastForce {
+            mu: self.limits.mu,
+            margin_rad: self.margin_rad,
+        };
         let (verdict, source) = match self.policy {
             GripPolicy::None => (None, KSource::Zero),
             GripPolicy::MinMax | GripPolicy::PaperRule => {
                 (Some(solve(&Objective::MinMax)?), KSource::Crossing)
             }
-            GripPolicy::LeastSqueeze if !least => {
+            // A margin that leaves no cone has no least force: the least squeeze falls back to
+            // the min-max at every step, as for two fingers.
+            GripPolicy::LeastSqueeze if self.limits.margin_tan.is_none() => {
                 (Some(solve(&Objective::MinMax)?), KSource::BestEffort)
             }
-            GripPolicy::LeastSqueeze => match solve(&dist.objective)? {
+            GripPolicy::LeastSqueeze => match solve(&least)? {
                 v @ Verdict::Optimal(_) => (Some(v), KSource::LeastSqueeze),
                 Verdict::Infeasible(_) => (Some(solve(&Objective::MinMax)?), KSource::BestEffort),
             },
@@ -509,7 +493,7 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
         let mut pushing = true;
         let mut inside = true;
         let mut at_limit = false;
-        let max_normal = dist.bounds.max_normal;
+        let max_normal = bounds.max_normal;
         let near = max_normal * (T::one() - T::c(1e-4));
         let unused = max_normal * T::c(UNUSED_FRACTION);
         let mut used = 0usize;
