@@ -535,9 +535,15 @@ impl Scenario {
         self.contacts.len()
     }
 
-    /// The validated grasp model of a two-contact scenario (a scenario with more contacts has
-    /// the model of its first two).
+    /// The validated grasp model of a two-contact scenario; another number of contacts is
+    /// refused ([`ModelError::FingerCount`]).
     pub fn model(&self) -> Result<GraspModel<f64>, ModelError> {
+        if self.fingers() != 2 {
+            return Err(ModelError::FingerCount {
+                found: self.fingers(),
+                expected: 2,
+            });
+        }
         self.spec([[0.0; 6]; 4]).model::<f64>()
     }
 
@@ -565,8 +571,10 @@ impl Scenario {
             4 => build::<4, 8>(self),
             5 => build::<5, 10>(self),
             6 => build::<6, 12>(self),
-            // Refused by `validate` before this is reached from it; named for direct callers.
-            _ => Err(ModelError::NotPositive("contacts")),
+            found => Err(ModelError::FingerCount {
+                found,
+                expected: if found < 2 { 2 } else { MAX_FINGERS },
+            }),
         }
     }
 
@@ -886,6 +894,11 @@ mod tests {
         // A three-contact scenario gives a three-finger spec, not a two-finger one.
         let s = Scenario::parse(&with_contacts(1, 6)).unwrap();
         assert!(s.spec_k::<3, 6>([[0.0; 6]; 6]).is_ok());
+        assert!(s.model_k::<3, 6>().is_ok());
+        assert_eq!(
+            s.model().unwrap_err().to_string(),
+            "contacts: 3 contacts, expected 2"
+        );
         let e = s.spec_k::<2, 4>([[0.0; 6]; 4]).unwrap_err().to_string();
         assert_eq!(e, "contacts: 3 contacts, this controller has 2 fingers");
     }

@@ -81,6 +81,13 @@ pub enum ModelError {
     /// Two contact points coincide: for two fingers the internal-force direction is
     /// undefined, and for more the grasp matrix loses rank if all the others coincide too.
     CoincidentContacts,
+    /// The number of contacts is not the number of fingers asked for.
+    FingerCount {
+        /// Contacts found.
+        found: usize,
+        /// Fingers of the model asked for.
+        expected: usize,
+    },
 }
 
 impl core::fmt::Display for ModelError {
@@ -89,6 +96,9 @@ impl core::fmt::Display for ModelError {
             Self::NonFinite(field) => write!(f, "{field}: must be a finite number"),
             Self::NotPositive(field) => write!(f, "{field}: must be greater than zero"),
             Self::ZeroNormal(i) => write!(f, "contacts[{i}].normal: must not be the zero vector"),
+            Self::FingerCount { found, expected } => {
+                write!(f, "contacts: {found} contacts, expected {expected}")
+            }
             Self::CoincidentContacts => write!(
                 f,
                 "contacts: two contact points coincide (for two fingers the internal-force direction is undefined)"
