@@ -16,6 +16,12 @@
 //!    more than two fingers, [`forces`]: the force distribution (min-max, least force).
 //! 6. [`controller`]: U = U_ff - K (X - X_target), equilibrating part, internal force, command.
 //!
+//! Beyond two fingers, [`forces`] distributes a wrench over k = 2..=6 contacts within bounds on
+//! each normal force, by min-max friction angle (bisection on the angle over a small linear
+//! program, tolerance stated) or by least total normal force inside friction cones with a
+//! margin (one linear program); a dense two-phase simplex with Bland's rule and a hard pivot cap,
+//! on a stack tableau of at most 9 x 33. For k = 2 its min-max agrees with [`minmax`].
+//!
 //! Gains come precomputed from the host ([`gains`]): nothing here solves a Riccati equation.
 //!
 //! ```
