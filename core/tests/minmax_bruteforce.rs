@@ -297,6 +297,11 @@ proptest! {
             (MinMax::Unbounded { theta_limit_rad: x, .. }, MinMax::Unbounded { theta_limit_rad: y, .. }) => {
                 prop_assert!((x - f64::from(y)).abs() < 1e-4);
             }
+            // Where the optimum lies within rounding of 90 degrees (a normal force of a few ulps),
+            // f32 may find no squeeze that keeps both normals positive: see
+            // `f32_may_call_infeasible_an_optimum_within_rounding_of_90_degrees`.
+            (x, MinMax::Infeasible) if near_right_angle(angle(&x)) => {}
+            (MinMax::Infeasible, y) if near_right_angle(angle(&y)) => {}
             // Near a tie between a crossing and the limit the two precisions may differ in kind;
             // the value must still agree.
             (x, y) => {
@@ -308,6 +313,50 @@ proptest! {
             }
         }
     }
+}
+
+/// How close to 90 degrees an optimum must be for the f32 solver to be excused for calling the
+/// grasp infeasible: at 1e-3 rad from it the normal force is 1e-3 of the force, some 8,000 f32
+/// ulps, so a verdict flip beyond this is a real disagreement.
+const RIGHT_ANGLE_SLACK_RAD: f64 = 1e-3;
+
+/// The optimal (or limit) angle of a verdict, in f64; `None` when infeasible.
+fn angle<T: Into<f64> + Copy>(m: &MinMax<T>) -> Option<f64> {
+    match *m {
+        MinMax::Optimal { theta_rad, .. } => Some(theta_rad.into()),
+        MinMax::Unbounded {
+            theta_limit_rad, ..
+        } => Some(theta_limit_rad.into()),
+        MinMax::Infeasible => None,
+    }
+}
+
+fn near_right_angle(theta: Option<f64>) -> bool {
+    theta.is_some_and(|t| t > core::f64::consts::FRAC_PI_2 - RIGHT_ANGLE_SLACK_RAD)
+}
+
+/// A zero wrench on a grasp whose contact line is within 3e-4 degrees of perpendicular to one
+/// normal: the best squeeze leaves that finger at 89.9997 degrees. f64 resolves the tiny positive
+/// normal force; in f32 it rounds away and no squeeze keeps both normals positive. Found by the
+/// property test above (a random case), kept here so that it runs every time.
+#[test]
+fn f32_may_call_infeasible_an_optimum_within_rounding_of_90_degrees() {
+    let r = [
+        [0.089711580658117, 0.03387358747075838],
+        [0.023759543670557704, -0.11241129663474761],
+    ];
+    let n = [[1.0, 0.0], [0.9116308015166156, -0.4110100749691825]];
+    let f = [[0.0, 0.0], [0.0, 0.0]];
+    let a = solve(r, n, f).unwrap();
+    assert!(near_right_angle(angle(&a)), "f64: {a:?}");
+    let c = |v: [V; 2]| v.map(|x| x.map(|y| y as f32));
+    let b = solve(c(r), c(n), c(f)).unwrap();
+    // f32 either calls it infeasible (excused only because the optimum is this close to 90
+    // degrees) or finds an angle just as close to it.
+    assert!(
+        angle(&b).is_none() || near_right_angle(angle(&b)),
+        "f32: {b:?}"
+    );
 }
 
 /// Classifies what the solver met on the way: used to show the generator covers every case.
