@@ -305,11 +305,8 @@ proptest! {
             // Near a tie between a crossing and the limit the two precisions may differ in kind;
             // the value must still agree.
             (x, y) => {
-                let v = |m: &MinMax<f64>| match *m { MinMax::Optimal { theta_rad, .. } => theta_rad,
-                    MinMax::Unbounded { theta_limit_rad, .. } => theta_limit_rad, MinMax::Infeasible => f64::NAN };
-                let w = match y { MinMax::Optimal { theta_rad, .. } => f64::from(theta_rad),
-                    MinMax::Unbounded { theta_limit_rad, .. } => f64::from(theta_limit_rad), MinMax::Infeasible => f64::NAN };
-                prop_assert!((v(&x) - w).abs() < 1e-3, "{x:?} vs {y:?}");
+                let (v, w) = (angle(&x).unwrap_or(f64::NAN), angle(&y).unwrap_or(f64::NAN));
+                prop_assert!((v - w).abs() < 1e-3, "{x:?} vs {y:?}");
             }
         }
     }
