@@ -549,14 +549,7 @@ fn elf(o: &Opts) -> Res<bool> {
     }
     for (label, bytes) in &files {
         let f = object::File::parse(&**bytes).map_err(|e| e.to_string())?;
-        let mut doubles: Vec<String> = f
-            .symbols()
-            .filter_map(|s| s.name().ok())
-            .filter(|n| is_double_routine(n))
-            .map(str::to_string)
-            .collect();
-        doubles.sort();
-        doubles.dedup();
+        let doubles = double_routines(&f);
         let panics = f
             .symbols()
             .filter_map(|s| s.name().ok())
@@ -582,6 +575,19 @@ fn elf(o: &Opts) -> Res<bool> {
     Ok(all_ok)
 }
 
+/// The double-precision soft-float routines an ELF file links, sorted, each once.
+fn double_routines(f: &object::File<'_>) -> Vec<String> {
+    let mut doubles: Vec<String> = f
+        .symbols()
+        .filter_map(|s| s.name().ok())
+        .filter(|n| is_double_routine(n))
+        .map(str::to_string)
+        .collect();
+    doubles.sort();
+    doubles.dedup();
+    doubles
+}
+
 /// The whole PIL image: flash, static RAM (`.data` + `.bss` and any other RAM section),
 /// sections, double-precision routines.
 fn pil_elf(o: &Opts) -> Res<bool> {
@@ -593,14 +599,7 @@ fn pil_elf(o: &Opts) -> Res<bool> {
         .iter()
         .map(|(n, _, s)| format!("{n}:{s}"))
         .collect();
-    let mut doubles: Vec<String> = f
-        .symbols()
-        .filter_map(|s| s.name().ok())
-        .filter(|n| is_double_routine(n))
-        .map(str::to_string)
-        .collect();
-    doubles.sort();
-    doubles.dedup();
+    let doubles = double_routines(&f);
     println!("pil_flash={}", sz.flash);
     println!("pil_ram_static={}", sz.ram);
     println!("pil_sections={}", secs.join(","));
