@@ -88,7 +88,8 @@ pub fn encode_sensor(s: &SensorSample, buf: &mut [u8; SENSOR_BYTES]) {
     w.put(&s.time_ns.to_le_bytes());
     w.f64s(&s.state);
     w.put(&s.contact_flags.to_le_bytes());
-    w.put(&s._pad.to_le_bytes());
+    w.put(&[s.n_contacts]);
+    w.put(&s._pad);
 }
 
 /// Decodes and validates a sensor sample.
@@ -102,7 +103,8 @@ pub fn decode_sensor(buf: &[u8; SENSOR_BYTES]) -> Result<SensorSample, DecodeErr
         time_ns: r.u64(),
         state: r.f64s(),
         contact_flags: r.u32(),
-        _pad: r.u32(),
+        n_contacts: r.u8(),
+        _pad: r.take(),
     };
     s.validate()?;
     Ok(s)
@@ -120,6 +122,8 @@ pub fn encode_command(c: &CommandSample, buf: &mut [u8; COMMAND_BYTES]) {
     w.f64s(&c.theta_rad);
     w.put(&[c.grip_status, c.k_source, c.force_limited, c.flags]);
     w.put(&c.compute_ns.to_le_bytes());
+    w.put(&[c.n_fingers]);
+    w.put(&c._pad);
 }
 
 /// Decodes and validates a command sample.
@@ -140,6 +144,8 @@ pub fn decode_command(buf: &[u8; COMMAND_BYTES]) -> Result<CommandSample, Decode
         force_limited: r.u8(),
         flags: r.u8(),
         compute_ns: r.u32(),
+        n_fingers: r.u8(),
+        _pad: r.take(),
     };
     c.validate()?;
     Ok(c)
@@ -152,20 +158,27 @@ mod tests {
 
     #[test]
     fn samples_round_trip_through_bytes() {
-        let s = SensorSample::new(7, 99, [1.0, -2.0, 3.5, 0.0, 0.25, -1e-3], 3);
+        let s = SensorSample::new(7, 99, [1.0, -2.0, 3.5, 0.0, 0.25, -1e-3], 3, 2);
+        let mut three = SensorSample::new(8, 100, [0.5; 6], 0x1_0407, 3);
+        let mut b3 = [0u8; SENSOR_BYTES];
+        encode_sensor(&three, &mut b3);
+        assert_eq!(decode_sensor(&b3).unwrap(), three);
+        three._pad[1] = 1;
+        encode_sensor(&three, &mut b3);
+        assert!(decode_sensor(&b3).is_err());
         let mut b = [0u8; SENSOR_BYTES];
         encode_sensor(&s, &mut b);
         assert_eq!(decode_sensor(&b).unwrap(), s);
-        let mut c = CommandSample::new(7);
-        c.forces_n = [1.0, 2.0, 3.0, 4.0];
+        let mut c = CommandSample::new(7, 3);
+        c.forces_n[..6].copy_from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
         c.k_n = -0.5;
-        c.theta_rad = [0.1, 0.2];
+        c.theta_rad[..3].copy_from_slice(&[0.1, 0.2, 0.3]);
         c.grip_status = 1;
         c.compute_ns = 123;
         let mut b = [0u8; COMMAND_BYTES];
         encode_command(&c, &mut b);
         assert_eq!(decode_command(&b).unwrap(), c);
-        assert_eq!((SENSOR_BYTES, COMMAND_BYTES), (80, 128));
+        assert_eq!((SENSOR_BYTES, COMMAND_BYTES), (80, 328));
     }
 
     #[test]

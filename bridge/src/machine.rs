@@ -76,6 +76,10 @@ impl std::error::Error for Fatal {}
 
 /// A decision.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "a command (328 B) moved by value: boxing it would allocate in the loop"
+)]
 pub enum Out {
     /// Send this frame to the firmware.
     ToFirmware(Frame),
@@ -151,18 +155,21 @@ pub struct Bridge {
     pub stats: Option<Stats>,
 }
 
-fn to_f64<const N: usize>(v: [f32; N]) -> [f64; N] {
-    v.map(f64::from)
+/// Widens `src` into the first entries of `dst` (the rest stay zero).
+fn widen(dst: &mut [f64], src: &[f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d = f64::from(*s);
+    }
 }
 
-/// The plant's command carrying the firmware's answer to `seq`.
+/// The plant's command carrying the firmware's answer to `seq` (two fingers).
 pub fn command_sample(seq: u64, c: &CommandFrame) -> CommandSample {
-    let mut s = CommandSample::new(seq);
-    s.forces_n = to_f64(c.forces_n);
-    s.equilibrating_n = to_f64(c.equilibrating_n);
+    let mut s = CommandSample::new(seq, 2);
+    widen(&mut s.forces_n, &c.forces_n);
+    widen(&mut s.equilibrating_n, &c.equilibrating_n);
     s.k_n = f64::from(c.k_n);
-    s.theta_before_rad = to_f64(c.theta_before_rad);
-    s.theta_rad = to_f64(c.theta_rad);
+    widen(&mut s.theta_before_rad, &c.theta_before_rad);
+    widen(&mut s.theta_rad, &c.theta_rad);
     s.grip_status = c.grip_status;
     s.k_source = c.k_source;
     s.force_limited = c.force_limited;
@@ -270,7 +277,7 @@ impl Bridge {
         self.counters.holds += 1;
         let mut c = self
             .last
-            .unwrap_or_else(|| CommandSample::new(p.sample.seq));
+            .unwrap_or_else(|| CommandSample::new(p.sample.seq, 2));
         c.seq = p.sample.seq;
         c.flags = SAFE_HOLD_FLAG;
         c.compute_ns = 0;
@@ -397,7 +404,7 @@ mod tests {
     }
 
     fn sample(seq: u64) -> SensorSample {
-        SensorSample::new(seq, seq * 1_000_000, [0.1; 6], 3)
+        SensorSample::new(seq, seq * 1_000_000, [0.1; 6], 3, 2)
     }
 
     fn answer(seq: u32, f: f32) -> Frame {
@@ -429,7 +436,7 @@ mod tests {
         let Some(Out::ToPlant(c)) = out else {
             panic!("{out:?}")
         };
-        assert_eq!((c.seq, c.forces_n, c.flags), (5, [1.5; 4], 0));
+        assert_eq!((c.seq, c.forces(), c.flags), (5, &[1.5; 4][..], 0));
         assert_eq!(sut.on_frame(Ok(answer(5, 1.5)), 11), None);
         assert_eq!(sut.counters.stale_answers, 1);
     }
@@ -444,7 +451,10 @@ mod tests {
         let Some(Out::ToPlant(c)) = out else {
             panic!("{out:?}")
         };
-        assert_eq!((c.seq, c.forces_n, c.flags), (2, [2.0; 4], SAFE_HOLD_FLAG));
+        assert_eq!(
+            (c.seq, c.forces(), c.flags),
+            (2, &[2.0; 4][..], SAFE_HOLD_FLAG)
+        );
         sut.on_sensor(sample(3), 4);
         assert_eq!(sut.on_tick(500), None);
         let Some(Out::ToPlant(c)) = sut.on_tick(1_004) else {
@@ -474,7 +484,7 @@ mod tests {
         let Some(Out::ToPlant(c)) = sut.on_frame(Ok(answer(0, 4.0)), 1_600) else {
             panic!()
         };
-        assert_eq!((c.seq, c.forces_n, c.flags), (0, [4.0; 4], 0));
+        assert_eq!((c.seq, c.forces(), c.flags), (0, &[4.0; 4][..], 0));
         assert_eq!(sut.on_frame(Ok(answer(0, 4.0)), 1_700), None);
         let k = sut.counters;
         assert_eq!(
@@ -486,7 +496,10 @@ mod tests {
         let Some(Out::ToPlant(c)) = sut.on_tick(3_000) else {
             panic!()
         };
-        assert_eq!((c.seq, c.forces_n, c.flags), (1, [4.0; 4], SAFE_HOLD_FLAG));
+        assert_eq!(
+            (c.seq, c.forces(), c.flags),
+            (1, &[4.0; 4][..], SAFE_HOLD_FLAG)
+        );
     }
 
     #[test]

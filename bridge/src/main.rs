@@ -392,6 +392,17 @@ fn main() -> ExitCode {
         Ok(s) => s,
         Err(e) => return fail(2, e),
     };
+    if scenario.fingers() != 2 {
+        return fail(
+            2,
+            format_args!(
+                "contacts: scenario '{}' has {} contacts; the processor-in-the-loop firmware \
+                 runs two fingers",
+                scenario.name,
+                scenario.fingers()
+            ),
+        );
+    }
     let in_range = |v: f64| v.is_finite() && v > 0.0 && v < 1e6;
     if !in_range(a.answer_timeout_ms)
         || !in_range(a.connect_timeout_s)
@@ -440,6 +451,8 @@ fn main() -> ExitCode {
         Ok(l) => l,
         Err(e) => return fail(3, e),
     };
+    // A plant of another number of contacts is refused like one of another version.
+    link.expect_count(2);
     let Ok(mut rtt) = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3) else {
         return fail(1, "histogram");
     };
@@ -506,7 +519,15 @@ fn main() -> ExitCode {
             Err(LinkError::PeerGone) => break End::RunOver,
             Err(LinkError::Decode(e)) => {
                 eprintln!("grasp-bridge: refusing a plant sample: {e}");
-                if matches!(e, grasp_ipc::DecodeError::VersionMismatch { .. }) {
+                // Another version or finger count, or a plant that fills what its count leaves
+                // unused: refused altogether (as rt-loop does).
+                if matches!(
+                    e,
+                    grasp_ipc::DecodeError::VersionMismatch { .. }
+                        | grasp_ipc::DecodeError::BadCount { .. }
+                        | grasp_ipc::DecodeError::CountMismatch { .. }
+                        | grasp_ipc::DecodeError::UnusedNotZero { .. }
+                ) {
                     return fail(4, e);
                 }
             }

@@ -281,8 +281,9 @@ fn figures(s: &Scenario, r: &Run) -> RunFigures {
         cycles: r.plant.cycles,
         settling_time_s: trajectory::settling_time_s(rows, s.run.initial_state, s.run.target),
         max_friction_angle_deg: trajectory::max_friction_angle_deg(rows),
+        max_friction_angles_deg: trajectory::max_friction_angles_deg(rows),
         pulling_periods: trajectory::pulling_periods(rows),
-        final_friction_angles_deg: last.theta_deg(),
+        final_friction_angles_deg: trajectory::friction_angles_deg(&last),
         k_n: KRange {
             min: k.clone().fold(f64::INFINITY, f64::min),
             max: k.fold(f64::NEG_INFINITY, f64::max),
@@ -314,8 +315,13 @@ fn table(sum: &Summary) -> String {
             .map_or("never".into(), |t| format!("{t:.3}"))
     };
     let deg = |v: f64| format!("{v:.2}");
-    let pair = |a: [f64; 2]| format!("{:.2} / {:.2}", a[0], a[1]);
-    let rows: [(&str, String, String); 9] = [
+    let each = |a: &[f64]| {
+        a.iter()
+            .map(|v| format!("{v:.2}"))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let rows: [(&str, String, String); 10] = [
         ("settling time, s", settle(o), settle(u)),
         (
             "max friction angle, deg",
@@ -323,9 +329,14 @@ fn table(sum: &Summary) -> String {
             deg(u.max_friction_angle_deg),
         ),
         (
+            "max angle per finger, deg",
+            each(&o.max_friction_angles_deg),
+            each(&u.max_friction_angles_deg),
+        ),
+        (
             "final angles, deg",
-            pair(o.final_friction_angles_deg),
-            pair(u.final_friction_angles_deg),
+            each(&o.final_friction_angles_deg),
+            each(&u.final_friction_angles_deg),
         ),
         (
             "k final (min), N",

@@ -11,15 +11,18 @@
 //! | `fig6_equilibrating_forces` | fingertip forces without internal force |
 //! | `fig7_total_forces` | fingertip forces with internal force (the command) |
 //! | `fig8_internal_force` | the internal-force components, command minus equilibrating part |
-//! | `fig9_friction_angles` | theta1, theta2 with the LQR alone and with optimization, the 90 degree line, shaded where a contact was lost |
-//! | `fig10_k` | the internal-force scalar k |
+//! | `fig9_friction_angles` | every finger's friction angle (theta1, theta2, ...) with the LQR alone and with optimization, the 90 degree line, shaded where a contact was lost |
+//! | `fig10_k` | the internal-force scalar k (more than two fingers: the norm of the internal forces) |
+//!
+//! The force figures have two components per finger (f1x, f1y, ..., as many fingers as the run
+//! has); a two-finger run draws exactly the paper's four.
 //!
 //! Text is rendered with plotters' pure-Rust `ab_glyph` font backend from a TrueType file read at
 //! run time: [`DEFAULT_FONT_PATH`] (Debian package `fonts-dejavu-core`), or the file named by the
 //! environment variable [`FONT_ENV`]. No system library (fontconfig, freetype) is needed. A
 //! missing font file is [`PlotError::FontMissing`].
 
-use grasp_records::TrajectoryRow;
+use grasp_records::{FingerRow, TrajectoryRow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -318,6 +321,11 @@ const RED_: RGBColor = RGBColor(214, 39, 40);
 const PURPLE: RGBColor = RGBColor(148, 103, 189);
 const BROWN: RGBColor = RGBColor(140, 86, 75);
 const GREY: RGBColor = RGBColor(110, 110, 110);
+const PINK: RGBColor = RGBColor(227, 119, 194);
+const OLIVE: RGBColor = RGBColor(188, 189, 34);
+const CYAN: RGBColor = RGBColor(23, 190, 207);
+const NAVY: RGBColor = RGBColor(20, 40, 120);
+const TEAL: RGBColor = RGBColor(0, 128, 128);
 const WIDTH: u32 = 2;
 const DASH: u32 = 9;
 const GAP: u32 = 6;
@@ -449,16 +457,32 @@ fn lost_intervals<F: Fn(&TrajectoryRow) -> bool>(
     out
 }
 
-const FORCE_LABELS: [&str; 4] = ["f1x", "f1y", "f2x", "f2y"];
-const FORCE_COLORS: [RGBColor; 4] = [BLUE, ORANGE, GREEN_, RED_];
-/// Finger 1 solid, finger 2 dashed: the y components of the two fingers often coincide.
-const FORCE_PATTERNS: [Pattern; 4] = [
-    Pattern::Solid,
-    Pattern::Solid,
-    Pattern::Dashed,
-    Pattern::Dashed,
+/// One colour per force component, f1x, f1y, f2x, f2y, ..., f6y (tab10, then two more).
+const FORCE_COLORS: [RGBColor; 12] = [
+    BLUE, ORANGE, GREEN_, RED_, PURPLE, BROWN, PINK, OLIVE, CYAN, GREY, NAVY, TEAL,
 ];
 
+/// Odd fingers (1, 3, 5) solid, even ones dashed: the y components of two fingers often
+/// coincide.
+fn finger_pattern(finger: usize) -> Pattern {
+    if finger.is_multiple_of(2) {
+        Pattern::Solid
+    } else {
+        Pattern::Dashed
+    }
+}
+
+/// The number of fingers of a run (its first row's), 2 for an empty one.
+fn fingers_of(rows: &[TrajectoryRow]) -> usize {
+    rows.first().map_or(2, TrajectoryRow::n_fingers)
+}
+
+/// Finger `i`'s columns of a row, NaN (a gap in the line) where the row has no such finger.
+fn finger_value(r: &TrajectoryRow, i: usize, value: impl Fn(&FingerRow) -> f64) -> f64 {
+    r.finger(i).as_ref().map_or(f64::NAN, value)
+}
+
+/// A force panel: component `c` (`2 i + j`, finger `i`, axis `j`) of every finger.
 fn force_panel<F: Fn(&TrajectoryRow, usize) -> f64>(
     rows: &[TrajectoryRow],
     caption: &str,
@@ -466,15 +490,13 @@ fn force_panel<F: Fn(&TrajectoryRow, usize) -> f64>(
     value: F,
 ) -> Panel {
     let mut p = panel(caption, y_label);
-    for i in 0..4 {
-        let label = format!("{} [N]", FORCE_LABELS[i]);
-        p.series.push(series(
-            rows,
-            &label,
-            FORCE_COLORS[i],
-            FORCE_PATTERNS[i],
-            |r| value(r, i),
-        ));
+    for c in 0..2 * fingers_of(rows) {
+        let label = format!("f{}{} [N]", c / 2 + 1, if c % 2 == 0 { "x" } else { "y" });
+        let color = FORCE_COLORS.get(c).copied().unwrap_or(GREY);
+        p.series
+            .push(series(rows, &label, color, finger_pattern(c / 2), |r| {
+                value(r, c)
+            }));
     }
     p.hlines.push(HLine {
         y: 0.0,
@@ -535,7 +557,7 @@ fn fig6_equilibrating(opt: &[TrajectoryRow], title: &str) -> Figure {
             opt,
             "equilibrating part of the command (base frame)",
             "fingertip force [N]",
-            |r, i| r.equilibrating_n()[i],
+            |r, c| finger_value(r, c / 2, |f| f.equilibrating_n[c % 2]),
         )],
     }
 }
@@ -548,21 +570,23 @@ fn fig7_total(opt: &[TrajectoryRow], title: &str) -> Figure {
             opt,
             "commanded fingertip forces (base frame)",
             "fingertip force [N]",
-            |r, i| r.forces_n()[i],
+            |r, c| finger_value(r, c / 2, |f| f.force_n[c % 2]),
         )],
     }
 }
 
 fn fig8_internal(opt: &[TrajectoryRow], title: &str) -> Figure {
+    let caption = if fingers_of(opt) == 2 {
+        "internal force: command minus equilibrating part (±k u12)"
+    } else {
+        "internal forces: command minus equilibrating part"
+    };
     Figure {
         stem: "fig8_internal_force",
         title: format!("{title} · Fig. 8: internal force"),
-        panels: vec![force_panel(
-            opt,
-            "internal force: command minus equilibrating part (±k u12)",
-            "internal force [N]",
-            |r, i| r.forces_n()[i] - r.equilibrating_n()[i],
-        )],
+        panels: vec![force_panel(opt, caption, "internal force [N]", |r, c| {
+            finger_value(r, c / 2, |f| f.force_n[c % 2] - f.equilibrating_n[c % 2])
+        })],
     }
 }
 
@@ -577,16 +601,17 @@ fn fig9_angles(opt: &[TrajectoryRow], unopt: &[TrajectoryRow], title: &str) -> F
     p.y_range = Some(0.0..180.0);
     p.headroom = 0.0;
     let before_of: AngleOf = if unopt.is_empty() {
-        |r, i| r.theta_before_deg()[i]
+        |r, i| finger_value(r, i, |f| f.theta_before_deg)
     } else {
-        |r, i| r.theta_deg()[i]
+        |r, i| finger_value(r, i, |f| f.theta_deg)
     };
     let (before_rows, before_note) = if unopt.is_empty() {
         (opt, "before optimization")
     } else {
         (unopt, "LQR alone")
     };
-    let colors = [BLUE, RED_];
+    // Two fingers: blue and red, as the paper's figure; more: further colours.
+    let colors = &[BLUE, RED_, GREEN_, ORANGE, PINK, CYAN][..fingers_of(opt).clamp(2, 6)];
     for (i, &color) in colors.iter().enumerate() {
         p.series.push(series(
             before_rows,
@@ -602,7 +627,7 @@ fn fig9_angles(opt: &[TrajectoryRow], unopt: &[TrajectoryRow], title: &str) -> F
             &format!("θ{}, with contact optimization", i + 1),
             color,
             Pattern::Solid,
-            |r| r.theta_deg()[i],
+            |r| finger_value(r, i, |f| f.theta_deg),
         );
         // θ1 wider, so that equal angles still show both lines.
         s.width = if i == 0 { 4 } else { 2 };
@@ -614,21 +639,21 @@ fn fig9_angles(opt: &[TrajectoryRow], unopt: &[TrajectoryRow], title: &str) -> F
         color: RGBColor(0, 0, 0),
         pattern: Pattern::Dashed,
     });
-    let optimized_colors = [PURPLE, BROWN];
+    let optimized_colors = [PURPLE, BROWN, OLIVE, NAVY, TEAL, GREY];
     for (i, (&color, &opt_color)) in colors.iter().zip(optimized_colors.iter()).enumerate() {
         if !unopt.is_empty() {
             p.bands.push(Bands {
                 label: format!("contact {} lost, LQR alone", i + 1),
                 color,
                 opacity: 0.15,
-                intervals: lost_intervals(unopt, |r| !r.touching()[i]),
+                intervals: lost_intervals(unopt, |r| r.finger(i).is_some_and(|f| !f.touching)),
             });
         }
         p.bands.push(Bands {
             label: format!("contact {} lost, optimized", i + 1),
             color: opt_color,
             opacity: 0.3,
-            intervals: lost_intervals(opt, |r| !r.touching()[i]),
+            intervals: lost_intervals(opt, |r| r.finger(i).is_some_and(|f| !f.touching)),
         });
     }
     Figure {
@@ -639,10 +664,12 @@ fn fig9_angles(opt: &[TrajectoryRow], unopt: &[TrajectoryRow], title: &str) -> F
 }
 
 fn fig10_k(opt: &[TrajectoryRow], title: &str) -> Figure {
-    let mut p = panel(
-        "internal-force scalar (P1 = Fe1 + k u12, P2 = Fe2 − k u12; k < 0 squeezes)",
-        "k [N]",
-    );
+    let caption = if fingers_of(opt) == 2 {
+        "internal-force scalar (P1 = Fe1 + k u12, P2 = Fe2 − k u12; k < 0 squeezes)"
+    } else {
+        "size of the internal forces, k = |P − Fe| over all fingers"
+    };
+    let mut p = panel(caption, "k [N]");
     p.series
         .push(series(opt, "k [N]", BLUE, Pattern::Solid, |r| r.k_n));
     p.hlines.push(HLine {

@@ -31,13 +31,32 @@ pub fn settling_time_s(rows: &[TrajectoryRow], initial: [f64; 6], target: [f64; 
     }
 }
 
-/// The largest friction angle commanded over the run, degrees (non-finite values, which the
-/// controller never sends, are skipped).
+/// The largest friction angle commanded over the run, every finger, degrees (non-finite
+/// values, which the controller never sends, are skipped).
 pub fn max_friction_angle_deg(rows: &[TrajectoryRow]) -> f64 {
     rows.iter()
-        .flat_map(|r| r.theta_deg())
+        .flat_map(|r| r.fingers().map(|f| f.theta_deg))
         .filter(|v| v.is_finite())
         .fold(0.0, f64::max)
+}
+
+/// The largest friction angle commanded over the run for each finger, degrees (as
+/// [`max_friction_angle_deg`]; as many as the first row has fingers).
+pub fn max_friction_angles_deg(rows: &[TrajectoryRow]) -> Vec<f64> {
+    let n = rows.first().map_or(0, TrajectoryRow::n_fingers);
+    (0..n)
+        .map(|i| {
+            rows.iter()
+                .filter_map(|r| r.finger(i).map(|f| f.theta_deg))
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+/// The friction angle of each finger in a row, degrees.
+pub fn friction_angles_deg(row: &TrajectoryRow) -> Vec<f64> {
+    row.fingers().map(|f| f.theta_deg).collect()
 }
 
 /// Periods in which the command would make a finger pull (grip status pulling).

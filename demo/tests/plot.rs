@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use grasp_demo::plot::{write_figures, write_figures_with_font, PlotError};
-use grasp_records::TrajectoryRow;
+use grasp_records::{FingerRow, TrajectoryRow};
 use std::path::{Path, PathBuf};
 
 const STEMS: [&str; 6] = [
@@ -136,6 +136,48 @@ fn writes_all_twelve_figures() {
     let fig9 = std::fs::read_to_string(dir.join("fig9_friction_angles.svg")).unwrap();
     assert!(fig9.contains("LQR alone"));
     assert!(fig9.contains("contact 1 lost"));
+}
+
+#[test]
+fn a_three_finger_run_draws_every_finger() {
+    let dir = out_dir("three-fingers");
+    let three = |optimized: bool| -> Vec<TrajectoryRow> {
+        synthetic(optimized)
+            .into_iter()
+            .enumerate()
+            .map(|(i, mut r)| {
+                let t = r.t_s;
+                r.set_finger(
+                    2,
+                    Some(FingerRow {
+                        force_n: [-0.5 * r.f1x_n, 2.0 + t],
+                        equilibrating_n: [-0.5 * r.fe1x_n, 2.0],
+                        theta_before_deg: 20.0,
+                        theta_deg: 25.0 + t,
+                        touching: i % 50 != 7,
+                        slipping: false,
+                        applied_n: [0.0, 2.0],
+                    }),
+                );
+                r
+            })
+            .collect()
+    };
+    let (opt, unopt) = (three(true), three(false));
+    assert_eq!(opt[0].n_fingers(), 3);
+    let written = write_figures(&dir, &opt, &unopt, "three fingers").unwrap();
+    check_files(&dir, &written);
+    let text = |stem: &str| std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+    let fig7 = text("fig7_total_forces");
+    assert!(fig7.contains("f3x [N]") && fig7.contains("f3y [N]"), "fig7");
+    let fig9 = text("fig9_friction_angles");
+    assert!(fig9.contains("θ3, with contact optimization"), "fig9");
+    assert!(fig9.contains("contact 3 lost"), "fig9");
+    // A two-finger run has no third finger anywhere.
+    let two = out_dir("two-fingers-only");
+    write_figures(&two, &synthetic(true), &synthetic(false), "two").unwrap();
+    let fig7 = std::fs::read_to_string(two.join("fig7_total_forces.svg")).unwrap();
+    assert!(fig7.contains("f2y [N]") && !fig7.contains("f3x"));
 }
 
 #[test]

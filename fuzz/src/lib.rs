@@ -336,16 +336,25 @@ fn f64s<const N: usize>(b: &mut Bytes<'_>) -> [f64; N] {
 /// Sensor and command samples built from raw bytes, field by field (the wire layout).
 pub fn decode(data: &[u8]) {
     let mut b = Bytes::new(data);
-    let mut s = SensorSample::new(0, 0, [0.0; 6], 0);
+    let mut s = SensorSample::new(0, 0, [0.0; 6], 0, 2);
     s.header = header(&b.array());
     s.seq = u64::from_le_bytes(b.array());
     s.time_ns = u64::from_le_bytes(b.array());
     s.state = f64s(&mut b);
     s.contact_flags = u32::from_le_bytes(b.array());
-    s._pad = u32::from_le_bytes(b.array());
+    // Mostly a valid count (2..=6), sometimes any byte.
+    let count = b.u8();
+    s.n_contacts = if count < 200 { 2 + count % 5 } else { count };
+    s._pad = if b.u8() < 250 { [0; 3] } else { b.array() };
     match s.validate() {
         Ok(()) => {
             assert!(s.state.iter().all(|v| v.is_finite()));
+            assert!((2..=6).contains(&s.n_contacts));
+            assert_eq!(
+                s.contact_flags & !grasp_ipc::contact_flags_mask(usize::from(s.n_contacts)),
+                0
+            );
+            assert_eq!(s._pad, [0; 3]);
             let mut sup = Supervisor::new(paper_f64(), config(&mut b));
             match sup.on_sample(&s, 1) {
                 Action::Control(c, _) => assert!(c.validate().is_ok() && c.flags == 0),
@@ -358,7 +367,7 @@ pub fn decode(data: &[u8]) {
             let _ = Reject::from_decode(&e);
         }
     }
-    let mut c = CommandSample::new(0);
+    let mut c = CommandSample::new(0, 2);
     c.header = header(&b.array());
     c.seq = u64::from_le_bytes(b.array());
     c.forces_n = f64s(&mut b);
@@ -368,14 +377,33 @@ pub fn decode(data: &[u8]) {
     c.theta_rad = f64s(&mut b);
     [c.grip_status, c.k_source, c.force_limited, c.flags] = b.array();
     c.compute_ns = u32::from_le_bytes(b.array());
+    let count = b.u8();
+    c.n_fingers = if count < 200 { 2 + count % 5 } else { count };
+    c._pad = if b.u8() < 250 { [0; 7] } else { b.array() };
+    // Often a command whose unused entries are zero, as a real controller sends them.
+    if b.u8() < 128 {
+        let n = usize::from(c.n_fingers).min(6);
+        c.forces_n[2 * n..].fill(0.0);
+        c.equilibrating_n[2 * n..].fill(0.0);
+        c.theta_before_rad[n..].fill(0.0);
+        c.theta_rad[n..].fill(0.0);
+    }
     if c.validate().is_ok() {
-        let all = c
-            .forces_n
+        let n = usize::from(c.n_fingers);
+        assert!((2..=6).contains(&n));
+        let used = c.forces_n[..2 * n]
             .iter()
-            .chain(&c.equilibrating_n)
-            .chain(&c.theta_before_rad)
-            .chain(&c.theta_rad);
-        assert!(all.into_iter().all(|v| v.is_finite()) && c.k_n.is_finite());
+            .chain(&c.equilibrating_n[..2 * n])
+            .chain(&c.theta_before_rad[..n])
+            .chain(&c.theta_rad[..n]);
+        assert!(used.into_iter().all(|v| v.is_finite()) && c.k_n.is_finite());
+        let unused = c.forces_n[2 * n..]
+            .iter()
+            .chain(&c.equilibrating_n[2 * n..])
+            .chain(&c.theta_before_rad[n..])
+            .chain(&c.theta_rad[n..]);
+        assert!(unused.into_iter().all(|v| *v == 0.0));
+        assert_eq!(c._pad, [0; 7]);
     }
 }
 
@@ -438,7 +466,7 @@ pub fn supervisor(data: &[u8]) {
                         v
                     }
                 });
-                let s = SensorSample::new(seq, t, state, 0);
+                let s = SensorSample::new(seq, t, state, 0, 2);
                 match sup.on_sample(&s, now) {
                     Action::Control(c, _) => check_command(&c, false),
                     Action::Hold(c) => check_command(&c, true),

@@ -235,6 +235,8 @@ pub(crate) trait Message:
 {
     /// Checks the header and the content.
     fn validate(&self) -> Result<(), DecodeError>;
+    /// The receiver's check that the peer's finger count is `expected`.
+    fn check_count(&self, expected: usize) -> Result<(), DecodeError>;
     /// The header, for stamping the outgoing version.
     fn header_mut(&mut self) -> &mut Header;
     /// The receive buffer of a subscriber to this message (samples).
@@ -246,6 +248,9 @@ impl Message for SensorSample {
     fn validate(&self) -> Result<(), DecodeError> {
         SensorSample::validate(self)
     }
+    fn check_count(&self, expected: usize) -> Result<(), DecodeError> {
+        SensorSample::check_count(self, expected)
+    }
     fn header_mut(&mut self) -> &mut Header {
         &mut self.header
     }
@@ -255,6 +260,9 @@ impl Message for CommandSample {
     const BUFFER_SIZE: usize = COMMAND_BUFFER_SIZE;
     fn validate(&self) -> Result<(), DecodeError> {
         CommandSample::validate(self)
+    }
+    fn check_count(&self, expected: usize) -> Result<(), DecodeError> {
+        CommandSample::check_count(self, expected)
     }
     fn header_mut(&mut self) -> &mut Header {
         &mut self.header
@@ -542,6 +550,7 @@ struct Endpoint<Tx: Message, Rx: Message> {
     run_id: String,
     mode: WaitMode,
     version_override: Option<u16>,
+    expected_count: Option<usize>,
     peer_seen: bool,
     topology: Topology,
 }
@@ -631,6 +640,7 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
             run_id: run_id.to_owned(),
             mode,
             version_override,
+            expected_count: None,
             peer_seen: false,
             topology,
         })
@@ -710,6 +720,9 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
         let value = *sample.payload();
         self.held = Some(sample);
         value.validate()?;
+        if let Some(n) = self.expected_count {
+            value.check_count(n)?;
+        }
         Ok(Some(value))
     }
 
@@ -818,6 +831,7 @@ impl<Tx: Message, Rx: Message> fmt::Debug for Endpoint<Tx, Rx> {
             .field("run_id", &self.run_id)
             .field("mode", &self.mode)
             .field("version_override", &self.version_override)
+            .field("expected_count", &self.expected_count)
             .field("peer_seen", &self.peer_seen)
             .field("tx_event", &self.tx_event.name())
             .field("rx_event", &self.rx_event.name())
@@ -863,8 +877,17 @@ macro_rules! link_type {
                 self.inner.send(sample)
             }
 
-            /// Returns the oldest unread sample, validated, or `None`. An invalid sample is
-            /// consumed and reported as [`LinkError::Decode`].
+            /// From now on, refuse every received sample whose finger count (`n_contacts`,
+            /// `n_fingers`) is not `n`, this side's scenario's number of contacts, with
+            /// [`DecodeError::CountMismatch`] (after the sample's own validation). Without
+            /// it any count of `2..=6` is accepted.
+            pub fn expect_count(&mut self, n: usize) {
+                self.inner.expected_count = Some(n);
+            }
+
+            /// Returns the oldest unread sample, validated (and its count checked, see
+            /// [`Self::expect_count`]), or `None`. An invalid sample is consumed and reported
+            /// as [`LinkError::Decode`].
             pub fn try_recv(&mut self) -> Result<Option<$rx>, LinkError> {
                 self.inner.try_recv()
             }

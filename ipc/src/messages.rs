@@ -29,6 +29,12 @@ use core::mem::{align_of, offset_of, size_of};
 use grasp_core::controller::ControlOutput;
 use iceoryx2::prelude::ZeroCopySend;
 
+/// The most fingers (contacts) a sample carries: `grasp_core::forces::MAX_FINGERS`.
+pub use grasp_core::forces::MAX_FINGERS;
+
+/// The fewest fingers (contacts) of a grasp.
+pub const MIN_FINGERS: usize = 2;
+
 /// [`CommandSample::flags`] bit that rt-loop sets on its safe-hold commands (sensor stale or
 /// sample refused): the command carries no feedback, it freezes the last command's equilibrating
 /// part and the last feasible squeeze. plant-sim (real time) accepts such a command, whatever
@@ -40,8 +46,9 @@ pub const SAFE_HOLD_FLAG: u8 = 1 << 0;
 pub const MAGIC: u32 = u32::from_le_bytes(*b"GRSP");
 
 /// Version of the wire protocol spoken by this build. Bump it whenever the layout or the
-/// meaning of a field changes.
-pub const PROTOCOL_VERSION: u16 = 1;
+/// meaning of a field changes. Version 2: up to [`MAX_FINGERS`] fingers, with their count in
+/// every sample.
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Name of the environment variable that overrides the version stamped into outgoing headers
 /// (test hook, read once when a link is opened; see the module documentation).
@@ -60,17 +67,43 @@ pub const KIND_SENSOR: u16 = 1;
 /// [`Header::kind`] of a [`CommandSample`].
 pub const KIND_COMMAND: u16 = 2;
 
+/// [`SensorSample::contact_flags`]: bit `TOUCHING_SHIFT + i` is set when contact `i + 1`
+/// touches.
+pub const TOUCHING_SHIFT: u32 = 0;
+/// [`SensorSample::contact_flags`]: bit `SLIPPING_SHIFT + i` is set when contact `i + 1`
+/// slipped during the last period.
+pub const SLIPPING_SHIFT: u32 = 8;
+
+/// [`SensorSample::contact_flags`] bit: contact `i + 1` (`i < MAX_FINGERS`) is touching.
+pub const fn touching_bit(i: usize) -> u32 {
+    1 << (TOUCHING_SHIFT + i as u32)
+}
+
+/// [`SensorSample::contact_flags`] bit: contact `i + 1` (`i < MAX_FINGERS`) slipped during
+/// the last period.
+pub const fn slipping_bit(i: usize) -> u32 {
+    1 << (SLIPPING_SHIFT + i as u32)
+}
+
 /// [`SensorSample::contact_flags`] bit: contact 1 is touching.
-pub const CONTACT1_TOUCHING: u32 = 1 << 0;
+pub const CONTACT1_TOUCHING: u32 = touching_bit(0);
 /// [`SensorSample::contact_flags`] bit: contact 2 is touching.
-pub const CONTACT2_TOUCHING: u32 = 1 << 1;
+pub const CONTACT2_TOUCHING: u32 = touching_bit(1);
 /// [`SensorSample::contact_flags`] bit: contact 1 slipped during the last period.
-pub const CONTACT1_SLIPPING: u32 = 1 << 2;
+pub const CONTACT1_SLIPPING: u32 = slipping_bit(0);
 /// [`SensorSample::contact_flags`] bit: contact 2 slipped during the last period.
-pub const CONTACT2_SLIPPING: u32 = 1 << 3;
+pub const CONTACT2_SLIPPING: u32 = slipping_bit(1);
 /// [`SensorSample::contact_flags`] bit: end of run. The plant sends one sample with this bit
 /// when its run is over.
-pub const END_OF_RUN: u32 = 1 << 8;
+pub const END_OF_RUN: u32 = 1 << 16;
+
+/// The [`SensorSample::contact_flags`] bits a plant of `n` contacts may set: touching and
+/// slipping of contacts 1 to `n`, and [`END_OF_RUN`].
+pub const fn contact_flags_mask(n: usize) -> u32 {
+    let n = if n > MAX_FINGERS { MAX_FINGERS } else { n };
+    let fingers = (1u32 << n as u32) - 1;
+    (fingers << TOUCHING_SHIFT) | (fingers << SLIPPING_SHIFT) | END_OF_RUN
+}
 
 /// Why a received sample was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,11 +127,38 @@ pub enum DecodeError {
         /// The kind found in the received header.
         found: u16,
     },
-    /// A floating-point field holds NaN or an infinity.
+    /// The finger count (`n_contacts` of a sensor sample, `n_fingers` of a command) is
+    /// outside `MIN_FINGERS..=MAX_FINGERS`.
+    BadCount {
+        /// `"n_contacts"` or `"n_fingers"`.
+        field: &'static str,
+        /// The count found.
+        found: u8,
+    },
+    /// The count is valid but not this side's: the peer runs a scenario with another number of
+    /// contacts. Found by the receiver's count check ([`SensorSample::check_count`],
+    /// [`CommandSample::check_count`]), refused like a version mismatch.
+    CountMismatch {
+        /// `"n_contacts"` or `"n_fingers"`.
+        field: &'static str,
+        /// The number of contacts of this side's scenario.
+        expected: u8,
+        /// The count the peer sent.
+        found: u8,
+    },
+    /// A floating-point field holds NaN or an infinity (among the entries in use).
     NonFinite {
         /// Name of the offending field.
         field: &'static str,
         /// Index inside the field (0 for scalar fields).
+        index: usize,
+    },
+    /// An entry beyond the finger count (a force component `>= 2 n`, an angle `>= n`), a
+    /// contact flag of an absent contact or an undefined flag bit, or padding is not zero.
+    UnusedNotZero {
+        /// Name of the offending field.
+        field: &'static str,
+        /// Index inside the field (the bit number for `contact_flags`).
         index: usize,
     },
 }
@@ -120,8 +180,24 @@ impl fmt::Display for DecodeError {
                 kind_name(expected),
                 kind_name(found)
             ),
+            DecodeError::BadCount { field, found } => write!(
+                f,
+                "bad count in field {field}: {found} (expected {MIN_FINGERS} to {MAX_FINGERS})"
+            ),
+            DecodeError::CountMismatch {
+                field,
+                expected,
+                found,
+            } => write!(
+                f,
+                "finger count mismatch: this side's scenario has {expected} contacts, peer sent \
+                 {field} = {found}"
+            ),
             DecodeError::NonFinite { field, index } => {
                 write!(f, "non-finite value in field {field}[{index}]")
+            }
+            DecodeError::UnusedNotZero { field, index } => {
+                write!(f, "non-zero value in unused field {field}[{index}]")
             }
         }
     }
@@ -181,9 +257,52 @@ impl Header {
     }
 }
 
+/// The count as a number of fingers, when it is within `MIN_FINGERS..=MAX_FINGERS`.
+fn check_count(field: &'static str, found: u8) -> Result<usize, DecodeError> {
+    let n = usize::from(found);
+    if (MIN_FINGERS..=MAX_FINGERS).contains(&n) {
+        Ok(n)
+    } else {
+        Err(DecodeError::BadCount { field, found })
+    }
+}
+
+/// The receiver's check that the peer's count is its own.
+fn check_expected(field: &'static str, found: u8, expected: usize) -> Result<(), DecodeError> {
+    if usize::from(found) == expected {
+        Ok(())
+    } else {
+        Err(DecodeError::CountMismatch {
+            field,
+            expected: u8::try_from(expected).unwrap_or(u8::MAX),
+            found,
+        })
+    }
+}
+
+/// `values[..used]` finite, `values[used..]` zero.
+fn check_used(field: &'static str, values: &[f64], used: usize) -> Result<(), DecodeError> {
+    let (head, tail) = values.split_at(used.min(values.len()));
+    check_finite(field, head)?;
+    match tail.iter().position(|v| *v != 0.0) {
+        Some(i) => Err(DecodeError::UnusedNotZero {
+            field,
+            index: used + i,
+        }),
+        None => Ok(()),
+    }
+}
+
 fn check_finite(field: &'static str, values: &[f64]) -> Result<(), DecodeError> {
     match values.iter().position(|v| !v.is_finite()) {
         Some(index) => Err(DecodeError::NonFinite { field, index }),
+        None => Ok(()),
+    }
+}
+
+fn check_padding(field: &'static str, bytes: &[u8]) -> Result<(), DecodeError> {
+    match bytes.iter().position(|b| *b != 0) {
+        Some(index) => Err(DecodeError::UnusedNotZero { field, index }),
         None => Ok(()),
     }
 }
@@ -201,23 +320,32 @@ pub struct SensorSample {
     pub time_ns: u64,
     /// Object state: x (m), vx (m/s), y (m), vy (m/s), phi (rad), omega (rad/s).
     pub state: [f64; 6],
-    /// Contact flags: [`CONTACT1_TOUCHING`], [`CONTACT2_TOUCHING`], [`CONTACT1_SLIPPING`],
-    /// [`CONTACT2_SLIPPING`], [`END_OF_RUN`].
+    /// Contact flags: [`touching_bit`] and [`slipping_bit`] of contacts 1 to `n_contacts`,
+    /// [`END_OF_RUN`]; every other bit zero.
     pub contact_flags: u32,
+    /// The plant's number of contacts, `MIN_FINGERS..=MAX_FINGERS`.
+    pub n_contacts: u8,
     /// Explicit padding to a multiple of 8 bytes, always zero.
-    pub _pad: u32,
+    pub _pad: [u8; 3],
 }
 
 impl SensorSample {
-    /// A sensor sample with a filled header.
-    pub const fn new(seq: u64, time_ns: u64, state: [f64; 6], contact_flags: u32) -> Self {
+    /// A sensor sample with a filled header, from a plant of `n_contacts` contacts.
+    pub const fn new(
+        seq: u64,
+        time_ns: u64,
+        state: [f64; 6],
+        contact_flags: u32,
+        n_contacts: u8,
+    ) -> Self {
         Self {
             header: Header::new(KIND_SENSOR),
             seq,
             time_ns,
             state,
             contact_flags,
-            _pad: 0,
+            n_contacts,
+            _pad: [0; 3],
         }
     }
 
@@ -226,10 +354,36 @@ impl SensorSample {
         self.contact_flags & END_OF_RUN != 0
     }
 
-    /// Checks the header and that every float is finite.
+    /// Whether contact `i + 1` touches (false beyond [`MAX_FINGERS`]).
+    pub const fn touching(&self, i: usize) -> bool {
+        i < MAX_FINGERS && self.contact_flags & touching_bit(i) != 0
+    }
+
+    /// Whether contact `i + 1` slipped during the last period (false beyond [`MAX_FINGERS`]).
+    pub const fn slipping(&self, i: usize) -> bool {
+        i < MAX_FINGERS && self.contact_flags & slipping_bit(i) != 0
+    }
+
+    /// Checks the header, the count, that every float is finite, and that no flag of an absent
+    /// contact, no undefined flag and no padding is set.
     pub fn validate(&self) -> Result<(), DecodeError> {
         self.header.validate(KIND_SENSOR)?;
-        check_finite("state", &self.state)
+        let n = check_count("n_contacts", self.n_contacts)?;
+        check_finite("state", &self.state)?;
+        let stray = self.contact_flags & !contact_flags_mask(n);
+        if stray != 0 {
+            return Err(DecodeError::UnusedNotZero {
+                field: "contact_flags",
+                index: stray.trailing_zeros() as usize,
+            });
+        }
+        check_padding("_pad", &self._pad)
+    }
+
+    /// The receiver's check (after [`Self::validate`]): the plant has `expected` contacts, as
+    /// this side's scenario.
+    pub fn check_count(&self, expected: usize) -> Result<(), DecodeError> {
+        check_expected("n_contacts", self.n_contacts, expected)
     }
 }
 
@@ -242,16 +396,21 @@ pub struct CommandSample {
     pub header: Header,
     /// Sequence number of the sensor sample this command answers.
     pub seq: u64,
-    /// Total fingertip command f1x, f1y, f2x, f2y in the base frame (N).
-    pub forces_n: [f64; 4],
-    /// The equilibrating part of the command, i.e. without internal force (N).
-    pub equilibrating_n: [f64; 4],
-    /// Internal (squeezing) force k (N).
+    /// Total fingertip command f1x, f1y, ..., f6x, f6y in the base frame (N); the entries
+    /// from `2 n_fingers` on are zero.
+    pub forces_n: [f64; 2 * MAX_FINGERS],
+    /// The equilibrating part of the command, i.e. without internal force (N), laid out as
+    /// `forces_n`.
+    pub equilibrating_n: [f64; 2 * MAX_FINGERS],
+    /// Internal (squeezing) force: two fingers, k along the contact line (N); more, the norm
+    /// of the internal forces (N).
     pub k_n: f64,
-    /// Friction angles of contact 1 and 2 without internal force (rad).
-    pub theta_before_rad: [f64; 2],
-    /// Friction angles of contact 1 and 2 with the internal force (rad).
-    pub theta_rad: [f64; 2],
+    /// Friction angles of contacts 1 to 6 without internal force (rad); from `n_fingers` on
+    /// zero.
+    pub theta_before_rad: [f64; MAX_FINGERS],
+    /// Friction angles of contacts 1 to 6 with the internal force (rad); from `n_fingers` on
+    /// zero.
+    pub theta_rad: [f64; MAX_FINGERS],
     /// Grip status code (defined by the controller).
     pub grip_status: u8,
     /// Where the internal force k came from: `grasp_core::policy::KSource as u8`.
@@ -262,51 +421,88 @@ pub struct CommandSample {
     pub flags: u8,
     /// Computation time of this command (ns).
     pub compute_ns: u32,
+    /// The controller's number of fingers, `MIN_FINGERS..=MAX_FINGERS`.
+    pub n_fingers: u8,
+    /// Explicit padding to a multiple of 8 bytes, always zero.
+    pub _pad: [u8; 7],
 }
 
 impl CommandSample {
-    /// A command answering sensor sample `seq`, with a filled header and every other field
-    /// zero; set the remaining (public) fields directly.
-    pub const fn new(seq: u64) -> Self {
+    /// A command of `n_fingers` fingers answering sensor sample `seq`, with a filled header and
+    /// every other field zero; set the remaining (public) fields directly.
+    pub const fn new(seq: u64, n_fingers: u8) -> Self {
         Self {
             header: Header::new(KIND_COMMAND),
             seq,
-            forces_n: [0.0; 4],
-            equilibrating_n: [0.0; 4],
+            forces_n: [0.0; 2 * MAX_FINGERS],
+            equilibrating_n: [0.0; 2 * MAX_FINGERS],
             k_n: 0.0,
-            theta_before_rad: [0.0; 2],
-            theta_rad: [0.0; 2],
+            theta_before_rad: [0.0; MAX_FINGERS],
+            theta_rad: [0.0; MAX_FINGERS],
             grip_status: 0,
             k_source: 0,
             force_limited: 0,
             flags: 0,
             compute_ns: 0,
+            n_fingers,
+            _pad: [0; 7],
         }
     }
 
-    /// The command carrying a controller step's output, answering sensor sample `seq` (flags and
-    /// `compute_ns` zero).
-    pub fn from_output(seq: u64, out: &ControlOutput<f64>) -> Self {
-        let mut c = Self::new(seq);
-        c.forces_n = out.forces_n;
-        c.equilibrating_n = out.equilibrating_n;
+    /// The command carrying a controller step's output of `K` fingers, answering sensor sample
+    /// `seq` (flags and `compute_ns` zero).
+    pub fn from_output<const K: usize, const R: usize>(
+        seq: u64,
+        out: &ControlOutput<f64, K, R>,
+    ) -> Self {
+        const {
+            assert!(K >= MIN_FINGERS && K <= MAX_FINGERS && R == 2 * K);
+        }
+        // K <= MAX_FINGERS <= u8::MAX (checked above).
+        let mut c = Self::new(seq, K as u8);
+        c.forces_n[..R].copy_from_slice(&out.forces_n);
+        c.equilibrating_n[..R].copy_from_slice(&out.equilibrating_n);
         c.k_n = out.k_n;
-        c.theta_before_rad = out.theta_before_rad;
-        c.theta_rad = out.theta_rad;
+        c.theta_before_rad[..K].copy_from_slice(&out.theta_before_rad);
+        c.theta_rad[..K].copy_from_slice(&out.theta_rad);
         c.grip_status = out.status as u8;
         c.k_source = out.source as u8;
         c.force_limited = u8::from(out.force_limited);
         c
     }
 
-    /// Checks the header and that every float is finite.
+    /// The number of fingers, clamped to [`MAX_FINGERS`] (valid after [`Self::validate`]).
+    pub fn fingers(&self) -> usize {
+        usize::from(self.n_fingers).min(MAX_FINGERS)
+    }
+
+    /// The force components in use, `[f1x, f1y, ..]` (`2 n_fingers` of them), N.
+    pub fn forces(&self) -> &[f64] {
+        &self.forces_n[..2 * self.fingers()]
+    }
+
+    /// The equilibrating components in use (`2 n_fingers`), N.
+    pub fn equilibrating(&self) -> &[f64] {
+        &self.equilibrating_n[..2 * self.fingers()]
+    }
+
+    /// Checks the header, the count, that every float in use is finite, and that the unused
+    /// entries and the padding are zero.
     pub fn validate(&self) -> Result<(), DecodeError> {
         self.header.validate(KIND_COMMAND)?;
-        check_finite("forces_n", &self.forces_n)?;
-        check_finite("equilibrating_n", &self.equilibrating_n)?;
+        let n = check_count("n_fingers", self.n_fingers)?;
+        check_used("forces_n", &self.forces_n, 2 * n)?;
+        check_used("equilibrating_n", &self.equilibrating_n, 2 * n)?;
         check_finite("k_n", &[self.k_n])?;
-        check_finite("theta_before_rad", &self.theta_before_rad)?;
-        check_finite("theta_rad", &self.theta_rad)
+        check_used("theta_before_rad", &self.theta_before_rad, n)?;
+        check_used("theta_rad", &self.theta_rad, n)?;
+        check_padding("_pad", &self._pad)
+    }
+
+    /// The receiver's check (after [`Self::validate`]): the controller has `expected` fingers,
+    /// as this side's scenario has contacts.
+    pub fn check_count(&self, expected: usize) -> Result<(), DecodeError> {
+        check_expected("n_fingers", self.n_fingers, expected)
     }
 }
 
@@ -321,19 +517,24 @@ const _: () = {
     assert!(offset_of!(SensorSample, time_ns) == 16);
     assert!(offset_of!(SensorSample, state) == 24);
     assert!(offset_of!(SensorSample, contact_flags) == 72);
-    assert!(offset_of!(SensorSample, _pad) == 76);
+    assert!(offset_of!(SensorSample, n_contacts) == 76);
+    assert!(offset_of!(SensorSample, _pad) == 77);
 
-    assert!(size_of::<CommandSample>() == 128);
+    assert!(size_of::<CommandSample>() == 328);
     assert!(align_of::<CommandSample>() == 8);
     assert!(offset_of!(CommandSample, seq) == 8);
     assert!(offset_of!(CommandSample, forces_n) == 16);
-    assert!(offset_of!(CommandSample, equilibrating_n) == 48);
-    assert!(offset_of!(CommandSample, k_n) == 80);
-    assert!(offset_of!(CommandSample, theta_before_rad) == 88);
-    assert!(offset_of!(CommandSample, theta_rad) == 104);
-    assert!(offset_of!(CommandSample, grip_status) == 120);
-    assert!(offset_of!(CommandSample, k_source) == 121);
-    assert!(offset_of!(CommandSample, force_limited) == 122);
-    assert!(offset_of!(CommandSample, flags) == 123);
-    assert!(offset_of!(CommandSample, compute_ns) == 124);
+    assert!(offset_of!(CommandSample, equilibrating_n) == 112);
+    assert!(offset_of!(CommandSample, k_n) == 208);
+    assert!(offset_of!(CommandSample, theta_before_rad) == 216);
+    assert!(offset_of!(CommandSample, theta_rad) == 264);
+    assert!(offset_of!(CommandSample, grip_status) == 312);
+    assert!(offset_of!(CommandSample, k_source) == 313);
+    assert!(offset_of!(CommandSample, force_limited) == 314);
+    assert!(offset_of!(CommandSample, flags) == 315);
+    assert!(offset_of!(CommandSample, compute_ns) == 316);
+    assert!(offset_of!(CommandSample, n_fingers) == 320);
+    assert!(offset_of!(CommandSample, _pad) == 321);
+    // The flag bits of every contact fit below END_OF_RUN.
+    assert!(SLIPPING_SHIFT as usize + MAX_FINGERS <= 16);
 };

@@ -75,11 +75,11 @@ fn child_entry() {
     let mut link = PlantLink::open(&run_id, WaitMode::BusyPoll).unwrap();
     match role.as_str() {
         "version" => {
-            // GRASP_PROTOCOL_VERSION_OVERRIDE=2 was read once, at open().
-            assert_eq!(link.outgoing_version(), 2);
+            // GRASP_PROTOCOL_VERSION_OVERRIDE=1 was read once, at open(): a version-1 peer.
+            assert_eq!(link.outgoing_version(), 1);
             link.wait_for_peer(WAIT).unwrap();
-            link.send(SensorSample::new(0, 0, [0.0; 6], 0)).unwrap();
-            // The controller rejects our sample but answers anyway; its version-1 command
+            link.send(SensorSample::new(0, 0, [0.0; 6], 0, 2)).unwrap();
+            // The controller rejects our sample but answers anyway; its version-2 command
             // is accepted here (this build still speaks PROTOCOL_VERSION).
             let cmd = link.recv_timeout(WAIT).unwrap().expect("command");
             assert_eq!(cmd.header.version, PROTOCOL_VERSION);
@@ -87,7 +87,7 @@ fn child_entry() {
         }
         "linger" => {
             link.wait_for_peer(WAIT).unwrap();
-            link.send(SensorSample::new(0, 0, [0.0; 6], 0)).unwrap();
+            link.send(SensorSample::new(0, 0, [0.0; 6], 0, 2)).unwrap();
             println!("child: sent, waiting to be killed");
             std::thread::sleep(Duration::from_secs(120));
         }
@@ -99,22 +99,22 @@ fn child_entry() {
 fn version_override_is_refused_by_the_peer() {
     let run = unique_run_id();
     let mut link = ControllerLink::open(&run, WaitMode::Event).unwrap();
-    let child = spawn_child("version", &run, Some("2"));
+    let child = spawn_child("version", &run, Some("1"));
     link.wait_for_peer(WAIT).unwrap();
 
     let err = link.recv_timeout(WAIT).unwrap_err();
     assert_eq!(
         err,
         LinkError::Decode(DecodeError::VersionMismatch {
-            expected: 1,
-            found: 2
+            expected: 2,
+            found: 1
         })
     );
     let text = err.to_string();
     eprintln!("controller: {text}");
-    assert!(text.contains("protocol version mismatch: this build speaks 1, peer sent 2"));
+    assert!(text.contains("protocol version mismatch: this build speaks 2, peer sent 1"));
 
-    link.send(CommandSample::new(0)).unwrap();
+    link.send(CommandSample::new(0, 2)).unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(
         out.status.success(),

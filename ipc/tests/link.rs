@@ -20,9 +20,9 @@ fn state_for(seq: u64) -> [f64; 6] {
 }
 
 fn answer(s: &SensorSample) -> CommandSample {
-    let mut c = CommandSample::new(s.seq);
-    c.forces_n = [2.0 * s.state[0], 1.0, -2.0 * s.state[0], 1.0];
-    c.equilibrating_n = [0.0, 1.0, 0.0, 1.0];
+    let mut c = CommandSample::new(s.seq, 2);
+    c.forces_n[..4].copy_from_slice(&[2.0 * s.state[0], 1.0, -2.0 * s.state[0], 1.0]);
+    c.equilibrating_n[..4].copy_from_slice(&[0.0, 1.0, 0.0, 1.0]);
     c.k_n = s.state[1];
     c.compute_ns = 1234;
     c.grip_status = 1;
@@ -64,6 +64,7 @@ fn round_trip(plant_mode: WaitMode, controller_mode: WaitMode, n: u64) -> Vec<Du
                 seq * 1_000_000,
                 state_for(seq),
                 CONTACT1_TOUCHING,
+                2,
             ))?;
             let cmd = link
                 .recv_timeout(RECV_WAIT)?
@@ -74,7 +75,7 @@ fn round_trip(plant_mode: WaitMode, controller_mode: WaitMode, n: u64) -> Vec<Du
             assert_eq!(cmd.k_n, 0.5 * seq as f64);
             assert_eq!(cmd.compute_ns, 1234);
         }
-        link.send(SensorSample::new(n, n * 1_000_000, [0.0; 6], END_OF_RUN))?;
+        link.send(SensorSample::new(n, n * 1_000_000, [0.0; 6], END_OF_RUN, 2))?;
         // The controller drops its link after the end-of-run sample.
         match link.recv_timeout(RECV_WAIT) {
             Err(LinkError::PeerGone) => {}
@@ -132,10 +133,10 @@ fn early_samples_are_not_lost() {
         let run = unique_run_id();
         let mut plant = PlantLink::open(&run, mode).unwrap();
         plant
-            .send(SensorSample::new(0, 0, state_for(0), 0))
+            .send(SensorSample::new(0, 0, state_for(0), 0, 2))
             .unwrap();
         plant
-            .send(SensorSample::new(1, 1, state_for(1), 0))
+            .send(SensorSample::new(1, 1, state_for(1), 0, 2))
             .unwrap();
 
         let controller_run = run.clone();
@@ -149,7 +150,7 @@ fn early_samples_are_not_lost() {
                     .expect("history sample");
                 seqs.push(s.seq);
             }
-            link.send(CommandSample::new(1)).unwrap();
+            link.send(CommandSample::new(1, 2)).unwrap();
             // Stay until the plant has read the command.
             while link.peer_connected() {
                 thread::sleep(Duration::from_millis(1));
@@ -183,12 +184,16 @@ fn invalid_samples_are_rejected_through_the_link() {
     let controller_run = run.clone();
     let controller = thread::spawn(move || {
         let mut link = ControllerLink::open(&controller_run, WaitMode::Event).unwrap();
+        link.expect_count(2);
         link.wait_for_peer(PEER_WAIT).unwrap();
         let mut results = Vec::new();
-        for _ in 0..4 {
-            results.push(link.recv_timeout(RECV_WAIT));
+        // Two batches: the sensor buffer holds four samples.
+        for batch in [3, 2] {
+            for _ in 0..batch {
+                results.push(link.recv_timeout(RECV_WAIT));
+            }
+            link.send(CommandSample::new(99, 2)).unwrap();
         }
-        link.send(CommandSample::new(99)).unwrap();
         while link.peer_connected() {
             thread::sleep(Duration::from_millis(1));
         }
@@ -196,18 +201,24 @@ fn invalid_samples_are_rejected_through_the_link() {
     });
     plant.wait_for_peer(PEER_WAIT).unwrap();
 
-    let mut nan = SensorSample::new(0, 0, state_for(0), 0);
+    let mut nan = SensorSample::new(0, 0, state_for(0), 0, 2);
     nan.state[2] = f64::NAN;
-    let mut other_version = SensorSample::new(1, 0, state_for(1), 0);
-    other_version.header.version = 2;
-    let mut bad_magic = SensorSample::new(2, 0, state_for(2), 0);
+    let mut other_version = SensorSample::new(1, 0, state_for(1), 0, 2);
+    other_version.header.version = 1;
+    let mut bad_magic = SensorSample::new(2, 0, state_for(2), 0, 2);
     bad_magic.header.magic = 0x1234_5678;
-    let good = SensorSample::new(3, 0, state_for(3), 0);
-    for s in [nan, other_version, bad_magic, good] {
-        plant.send(s).unwrap();
+    let three_contacts = SensorSample::new(3, 0, state_for(3), 0, 3);
+    let good = SensorSample::new(4, 0, state_for(4), 0, 2);
+    for batch in [
+        &[nan, other_version, bad_magic][..],
+        &[three_contacts, good],
+    ] {
+        for s in batch {
+            plant.send(*s).unwrap();
+        }
+        let cmd = plant.recv_timeout(RECV_WAIT).unwrap().expect("command");
+        assert_eq!(cmd.seq, 99);
     }
-    let cmd = plant.recv_timeout(RECV_WAIT).unwrap().expect("command");
-    assert_eq!(cmd.seq, 99);
     drop(plant);
 
     let results = controller.join().unwrap();
@@ -222,20 +233,28 @@ fn invalid_samples_are_rejected_through_the_link() {
     assert_eq!(
         mismatch,
         LinkError::Decode(DecodeError::VersionMismatch {
-            expected: 1,
-            found: 2
+            expected: 2,
+            found: 1
         })
     );
     assert!(mismatch
         .to_string()
-        .contains("protocol version mismatch: this build speaks 1, peer sent 2"));
+        .contains("protocol version mismatch: this build speaks 2, peer sent 1"));
     assert_eq!(
         results[2],
         Err(LinkError::Decode(DecodeError::BadMagic {
             found: 0x1234_5678
         }))
     );
-    assert_eq!(results[3].clone().unwrap().unwrap(), good);
+    assert_eq!(
+        results[3],
+        Err(LinkError::Decode(DecodeError::CountMismatch {
+            field: "n_contacts",
+            expected: 2,
+            found: 3
+        }))
+    );
+    assert_eq!(results[4].clone().unwrap().unwrap(), good);
 }
 
 /// Two runs with different ids never see each other's samples.
@@ -247,7 +266,7 @@ fn different_run_ids_do_not_cross() {
     let mut plant_a = PlantLink::open(&run_a, WaitMode::BusyPoll).unwrap();
     let mut controller_b = ControllerLink::open(&run_b, WaitMode::Event).unwrap();
     plant_a
-        .send(SensorSample::new(0, 0, state_for(0), 0))
+        .send(SensorSample::new(0, 0, state_for(0), 0, 2))
         .unwrap();
     assert!(!plant_a.peer_connected());
     assert!(!controller_b.peer_connected());
@@ -341,7 +360,7 @@ fn a_stalled_reader_keeps_the_answer_and_the_newest_sensor_samples() {
         let s = link.recv_timeout(RECV_WAIT).unwrap().expect("sample 0");
         link.send(answer(&s)).unwrap();
         for _ in 1..STALL_PERIODS {
-            let mut hb = CommandSample::new(s.seq);
+            let mut hb = CommandSample::new(s.seq, 2);
             hb.flags = 1;
             link.send(hb).unwrap();
         }
@@ -359,7 +378,7 @@ fn a_stalled_reader_keeps_the_answer_and_the_newest_sensor_samples() {
     });
     plant.wait_for_peer(PEER_WAIT).unwrap();
     plant
-        .send(SensorSample::new(0, 1, state_for(0), 0))
+        .send(SensorSample::new(0, 1, state_for(0), 0, 2))
         .unwrap();
     ready_rx.recv().unwrap();
     let first = plant.try_recv().unwrap().expect("the answer");
@@ -377,7 +396,7 @@ fn a_stalled_reader_keeps_the_answer_and_the_newest_sensor_samples() {
     let n = SENSOR_BUFFER_SIZE as u64 + 3;
     for seq in 1..=n {
         plant
-            .send(SensorSample::new(seq, seq + 1, state_for(seq), 0))
+            .send(SensorSample::new(seq, seq + 1, state_for(seq), 0, 2))
             .unwrap();
     }
     go_tx.send(()).unwrap();

@@ -79,14 +79,14 @@ fn run(mode: WaitMode) -> usize {
                 COUNTING.store(true, Ordering::SeqCst);
             }
             state[0] = seq as f64;
-            link.send(SensorSample::new(seq, seq, state, 0)).unwrap();
+            link.send(SensorSample::new(seq, seq, state, 0, 2)).unwrap();
             let cmd = link.recv_timeout(WAIT).unwrap().unwrap();
             assert_eq!(cmd.seq, seq);
         }
         plant_stop.wait();
         // Counting is off once the controller passes `stopped`.
         plant_stopped.wait();
-        link.send(SensorSample::new(0, 0, state, END_OF_RUN))
+        link.send(SensorSample::new(0, 0, state, END_OF_RUN, 2))
             .unwrap();
         // Keep the link until the controller has seen the end of the run.
         while link.peer_connected() {
@@ -102,7 +102,7 @@ fn run(mode: WaitMode) -> usize {
         }
         let s = link.recv_timeout(WAIT).unwrap().unwrap();
         assert_eq!(s.seq, seq);
-        let mut c = CommandSample::new(s.seq);
+        let mut c = CommandSample::new(s.seq, 2);
         c.forces_n[0] = s.state[0];
         link.send(c).unwrap();
     }

@@ -24,10 +24,11 @@ use grasp_ipc::link::{
 };
 use grasp_ipc::messages::{COMMAND_TYPE_NAME, SENSOR_TYPE_NAME};
 use grasp_ipc::{
-    unique_run_id, CommandSample, ControllerLink, Header, SensorSample, WaitMode,
-    COMMAND_BUFFER_SIZE, CONTACT1_SLIPPING, CONTACT1_TOUCHING, CONTACT2_SLIPPING,
-    CONTACT2_TOUCHING, END_OF_RUN, HISTORY_SIZE, KIND_COMMAND, KIND_SENSOR, MAGIC,
-    PROTOCOL_VERSION, SAFE_HOLD_FLAG, SENSOR_BUFFER_SIZE, VERSION_OVERRIDE_ENV,
+    slipping_bit, touching_bit, unique_run_id, CommandSample, ControllerLink, Header, SensorSample,
+    WaitMode, COMMAND_BUFFER_SIZE, CONTACT1_SLIPPING, CONTACT1_TOUCHING, CONTACT2_SLIPPING,
+    CONTACT2_TOUCHING, END_OF_RUN, HISTORY_SIZE, KIND_COMMAND, KIND_SENSOR, MAGIC, MAX_FINGERS,
+    MIN_FINGERS, PROTOCOL_VERSION, SAFE_HOLD_FLAG, SENSOR_BUFFER_SIZE, SLIPPING_SHIFT,
+    TOUCHING_SHIFT, VERSION_OVERRIDE_ENV,
 };
 use iceoryx2::prelude::*;
 use serde_json::{json, Value};
@@ -84,8 +85,9 @@ fn sensor_type() -> Value {
         time_ns: _,
         state: _,
         contact_flags: _,
+        n_contacts: _,
         _pad: _,
-    } = SensorSample::new(0, 0, [0.0; 6], 0);
+    } = SensorSample::new(0, 0, [0.0; 6], 0, 2);
     let fields = vec![
         field(
             "header",
@@ -104,7 +106,14 @@ fn sensor_type() -> Value {
             4,
             1,
         ),
-        field("_pad", offset_of!(SensorSample, _pad), "u32", 4, 1),
+        field(
+            "n_contacts",
+            offset_of!(SensorSample, n_contacts),
+            "u8",
+            1,
+            1,
+        ),
+        field("_pad", offset_of!(SensorSample, _pad), "u8", 1, 3),
     ];
     check_tiling("SensorSample", size_of::<SensorSample>(), &fields);
     json!({
@@ -126,7 +135,9 @@ fn command_type() -> Value {
         force_limited: _,
         flags: _,
         compute_ns: _,
-    } = CommandSample::new(0);
+        n_fingers: _,
+        _pad: _,
+    } = CommandSample::new(0, 2);
     let o = |name: &str| match name {
         "header" => offset_of!(CommandSample, header),
         "seq" => offset_of!(CommandSample, seq),
@@ -140,21 +151,37 @@ fn command_type() -> Value {
         "force_limited" => offset_of!(CommandSample, force_limited),
         "flags" => offset_of!(CommandSample, flags),
         "compute_ns" => offset_of!(CommandSample, compute_ns),
+        "n_fingers" => offset_of!(CommandSample, n_fingers),
+        "_pad" => offset_of!(CommandSample, _pad),
         other => panic!("no field {other}"),
     };
     let fields = vec![
         field("header", o("header"), "grasp_ipc::Header", 8, 1),
         field("seq", o("seq"), "u64", 8, 1),
-        field("forces_n", o("forces_n"), "f64", 8, 4),
-        field("equilibrating_n", o("equilibrating_n"), "f64", 8, 4),
+        field("forces_n", o("forces_n"), "f64", 8, 2 * MAX_FINGERS),
+        field(
+            "equilibrating_n",
+            o("equilibrating_n"),
+            "f64",
+            8,
+            2 * MAX_FINGERS,
+        ),
         field("k_n", o("k_n"), "f64", 8, 1),
-        field("theta_before_rad", o("theta_before_rad"), "f64", 8, 2),
-        field("theta_rad", o("theta_rad"), "f64", 8, 2),
+        field(
+            "theta_before_rad",
+            o("theta_before_rad"),
+            "f64",
+            8,
+            MAX_FINGERS,
+        ),
+        field("theta_rad", o("theta_rad"), "f64", 8, MAX_FINGERS),
         field("grip_status", o("grip_status"), "u8", 1, 1),
         field("k_source", o("k_source"), "u8", 1, 1),
         field("force_limited", o("force_limited"), "u8", 1, 1),
         field("flags", o("flags"), "u8", 1, 1),
         field("compute_ns", o("compute_ns"), "u32", 4, 1),
+        field("n_fingers", o("n_fingers"), "u8", 1, 1),
+        field("_pad", o("_pad"), "u8", 1, 7),
     ];
     check_tiling("CommandSample", size_of::<CommandSample>(), &fields);
     json!({
@@ -289,11 +316,16 @@ fn layout() -> Value {
         "version_override_env": VERSION_OVERRIDE_ENV,
         "run_id": {"max_len": MAX_RUN_ID_LEN, "charset": "A-Za-z0-9_.-"},
         "node_names": {"plant": "grasp-plant-{run_id}", "controller": "grasp-controller-{run_id}"},
+        "fingers": {"min": MIN_FINGERS, "max": MAX_FINGERS},
         "contact_flags": {
             "contact1_touching": CONTACT1_TOUCHING,
             "contact2_touching": CONTACT2_TOUCHING,
             "contact1_slipping": CONTACT1_SLIPPING,
             "contact2_slipping": CONTACT2_SLIPPING,
+            "touching_shift": TOUCHING_SHIFT,
+            "slipping_shift": SLIPPING_SHIFT,
+            "touching": (0..MAX_FINGERS).map(touching_bit).collect::<Vec<_>>(),
+            "slipping": (0..MAX_FINGERS).map(slipping_bit).collect::<Vec<_>>(),
             "end_of_run": END_OF_RUN,
         },
         "command_flags": {"safe_hold": SAFE_HOLD_FLAG},

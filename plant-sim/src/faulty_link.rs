@@ -116,7 +116,8 @@ impl<L: SampleSink> FaultyLink<L> {
                 (measured, time_ns)
             }
         };
-        let mut sample = SensorSample::new(seq, time_ns, state, contact_flags);
+        let mut sample =
+            SensorSample::new(seq, time_ns, state, contact_flags, crate::run::N_CONTACTS);
         if let Some(v) = faults.nan.and_then(|i| sample.state.get_mut(i)) {
             *v = f64::NAN;
         }

@@ -79,7 +79,12 @@ impl Refusal {
             DecodeError::NonFinite { .. } => Some(Self::NonFinite),
             DecodeError::BadMagic { .. } => Some(Self::BadMagic),
             DecodeError::WrongKind { .. } => Some(Self::WrongKind),
-            DecodeError::VersionMismatch { .. } => None,
+            // A peer of another version, another finger count, or one that writes where its
+            // count says nothing is: not a bad command but a peer to refuse altogether.
+            DecodeError::VersionMismatch { .. }
+            | DecodeError::BadCount { .. }
+            | DecodeError::CountMismatch { .. }
+            | DecodeError::UnusedNotZero { .. } => None,
         }
     }
 }
@@ -108,11 +113,17 @@ pub struct CommandFields {
 impl From<&CommandSample> for CommandFields {
     fn from(c: &CommandSample) -> Self {
         Self {
-            forces_n: c.forces_n,
-            equilibrating_n: c.equilibrating_n,
+            // Two fingers (the link refuses commands of another count): the first entries.
+            forces_n: [c.forces_n[0], c.forces_n[1], c.forces_n[2], c.forces_n[3]],
+            equilibrating_n: [
+                c.equilibrating_n[0],
+                c.equilibrating_n[1],
+                c.equilibrating_n[2],
+                c.equilibrating_n[3],
+            ],
             k_n: c.k_n,
-            theta_before_rad: c.theta_before_rad,
-            theta_rad: c.theta_rad,
+            theta_before_rad: [c.theta_before_rad[0], c.theta_before_rad[1]],
+            theta_rad: [c.theta_rad[0], c.theta_rad[1]],
             grip_status: c.grip_status,
             k_source: c.k_source,
             force_limited: c.force_limited,
@@ -201,6 +212,10 @@ impl HoldCounters {
 
 /// What came of the wait for one sample's answer.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "a command (328 B) moved by value: boxing it would allocate in the loop"
+)]
 pub enum Reply {
     /// A command answering it (control or safe hold).
     Answer(CommandSample),
@@ -213,6 +228,10 @@ pub enum Reply {
 
 /// Whether the wait for the answer is over.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "a command (328 B) moved by value: boxing it would allocate in the loop"
+)]
 pub enum WaitStep {
     /// It is: this is the period's reply.
     Done(Reply),
@@ -481,8 +500,8 @@ mod tests {
     }
 
     fn command(seq: u64, f: f64) -> CommandSample {
-        let mut c = CommandSample::new(seq);
-        c.forces_n = [f, -f, f, -f];
+        let mut c = CommandSample::new(seq, 2);
+        c.forces_n[..4].copy_from_slice(&[f, -f, f, -f]);
         c.k_n = -f;
         c
     }

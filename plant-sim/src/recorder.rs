@@ -76,6 +76,8 @@ impl Row {
             applied2x_n,
             applied2y_n,
             late: self.late,
+            // Fingers 3 to 6: none (empty columns).
+            ..TrajectoryRow::default()
         }
     }
 }

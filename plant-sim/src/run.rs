@@ -68,6 +68,10 @@ use crate::recorder::{Recorded, Recorder, Row};
 use crate::reply::{lose, Waiting};
 use crate::sensor::{Rng, SensorError, SensorModel};
 
+/// The plant's number of contacts, sent in every sensor sample (`n_contacts`); commands of
+/// another finger count are refused.
+pub const N_CONTACTS: u8 = 2;
+
 /// How a run is set up.
 #[derive(Clone, Debug)]
 pub struct RunConfig {
@@ -435,7 +439,9 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         _ => None,
     };
     let recorder = Recorder::new(trajectory)?;
-    let link = PlantLink::open(&cfg.run_id, cfg.wait)?;
+    let mut link = PlantLink::open(&cfg.run_id, cfg.wait)?;
+    // A controller of another finger count is refused like one of another version.
+    link.expect_count(usize::from(N_CONTACTS));
     let grant = rt::setup(cfg.cpu, cfg.fifo);
     for r in &grant.refusals {
         eprintln!("plant-sim: {r}");
@@ -487,7 +493,13 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         return Err(RunError::ControllerGone { seq: cycles });
     }
     // Tell the controller the run is over.
-    let end = SensorSample::new(cycles, rt::monotonic_ns(), shell.plant.state(), END_OF_RUN);
+    let end = SensorSample::new(
+        cycles,
+        rt::monotonic_ns(),
+        shell.plant.state(),
+        END_OF_RUN,
+        N_CONTACTS,
+    );
     let _ = shell.link.link_mut().send(end);
     progress.done(cycles);
     Ok(Outcome {

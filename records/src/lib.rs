@@ -39,9 +39,62 @@ mod bit {
     }
 }
 
+mod opt_bit {
+    //! An optional `bool` as `0` / `1`, or an empty cell when absent, in csv files.
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    // serde's `with` hands the field by reference.
+    #[allow(clippy::ref_option)]
+    pub fn serialize<S: Serializer>(v: &Option<bool>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(b) => s.serialize_u8(u8::from(*b)),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<bool>, D::Error> {
+        match Option::<u8>::deserialize(d)? {
+            None => Ok(None),
+            Some(0) => Ok(Some(false)),
+            Some(1) => Ok(Some(true)),
+            Some(n) => Err(serde::de::Error::custom(format!(
+                "expected 0, 1 or nothing, found {n}"
+            ))),
+        }
+    }
+}
+
+/// One finger's columns of a [`TrajectoryRow`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FingerRow {
+    /// Commanded fingertip force `[x, y]`, N (with the internal force).
+    pub force_n: [f64; 2],
+    /// Its equilibrating part `[x, y]`, N.
+    pub equilibrating_n: [f64; 2],
+    /// Friction angle of the equilibrating force, degrees.
+    pub theta_before_deg: f64,
+    /// Friction angle of the commanded force, degrees.
+    pub theta_deg: f64,
+    /// The contact touched during the period.
+    pub touching: bool,
+    /// The contact slipped during the period.
+    pub slipping: bool,
+    /// Force actually applied at the contact `[x, y]`, N.
+    pub applied_n: [f64; 2],
+}
+
+/// The most fingers a trajectory row holds.
+pub const MAX_FINGERS: usize = grasp_core::forces::MAX_FINGERS;
+
 /// One control period of a run, as plant-sim recorded it: the state at the start of the
 /// period, the command applied over it, and what the contacts did. Angles in degrees (90 where
 /// a fingertip force vanishes: `grasp_core::friction`), forces in the base frame.
+///
+/// Fingers 1 and 2 have their columns first (in the order of the two-finger file), then
+/// `late`; after it, for fingers 3 to 6, ten columns each (`f{i}x_n`, `f{i}y_n`, `fe{i}x_n`,
+/// `fe{i}y_n`, `theta{i}_before_deg`, `theta{i}_deg`, `touching{i}`, `slipping{i}`,
+/// `applied{i}x_n`, `applied{i}y_n`), empty when the run has fewer fingers. Read them through
+/// [`Self::finger`] and [`Self::set_finger`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryRow {
     /// Simulated time, s.
@@ -114,6 +167,94 @@ pub struct TrajectoryRow {
     /// The command for this period came late (real time) and the previous one was held.
     #[serde(with = "bit")]
     pub late: bool,
+    /// Commanded fingertip force 3, x, N (empty: fewer than 3 fingers).
+    pub f3x_n: Option<f64>,
+    /// Commanded fingertip force 3, y, N.
+    pub f3y_n: Option<f64>,
+    /// Equilibrating part of force 3, x, N.
+    pub fe3x_n: Option<f64>,
+    /// Equilibrating part of force 3, y, N.
+    pub fe3y_n: Option<f64>,
+    /// Friction angle of the equilibrating force 3, degrees.
+    pub theta3_before_deg: Option<f64>,
+    /// Friction angle of the commanded force 3, degrees.
+    pub theta3_deg: Option<f64>,
+    /// Contact 3 touched during the period.
+    #[serde(with = "opt_bit")]
+    pub touching3: Option<bool>,
+    /// Contact 3 slipped during the period.
+    #[serde(with = "opt_bit")]
+    pub slipping3: Option<bool>,
+    /// Force actually applied at contact 3, x, N.
+    pub applied3x_n: Option<f64>,
+    /// Applied force at contact 3, y, N.
+    pub applied3y_n: Option<f64>,
+    /// Commanded fingertip force 4, x, N (empty: fewer than 4 fingers).
+    pub f4x_n: Option<f64>,
+    /// Commanded fingertip force 4, y, N.
+    pub f4y_n: Option<f64>,
+    /// Equilibrating part of force 4, x, N.
+    pub fe4x_n: Option<f64>,
+    /// Equilibrating part of force 4, y, N.
+    pub fe4y_n: Option<f64>,
+    /// Friction angle of the equilibrating force 4, degrees.
+    pub theta4_before_deg: Option<f64>,
+    /// Friction angle of the commanded force 4, degrees.
+    pub theta4_deg: Option<f64>,
+    /// Contact 4 touched during the period.
+    #[serde(with = "opt_bit")]
+    pub touching4: Option<bool>,
+    /// Contact 4 slipped during the period.
+    #[serde(with = "opt_bit")]
+    pub slipping4: Option<bool>,
+    /// Force actually applied at contact 4, x, N.
+    pub applied4x_n: Option<f64>,
+    /// Applied force at contact 4, y, N.
+    pub applied4y_n: Option<f64>,
+    /// Commanded fingertip force 5, x, N (empty: fewer than 5 fingers).
+    pub f5x_n: Option<f64>,
+    /// Commanded fingertip force 5, y, N.
+    pub f5y_n: Option<f64>,
+    /// Equilibrating part of force 5, x, N.
+    pub fe5x_n: Option<f64>,
+    /// Equilibrating part of force 5, y, N.
+    pub fe5y_n: Option<f64>,
+    /// Friction angle of the equilibrating force 5, degrees.
+    pub theta5_before_deg: Option<f64>,
+    /// Friction angle of the commanded force 5, degrees.
+    pub theta5_deg: Option<f64>,
+    /// Contact 5 touched during the period.
+    #[serde(with = "opt_bit")]
+    pub touching5: Option<bool>,
+    /// Contact 5 slipped during the period.
+    #[serde(with = "opt_bit")]
+    pub slipping5: Option<bool>,
+    /// Force actually applied at contact 5, x, N.
+    pub applied5x_n: Option<f64>,
+    /// Applied force at contact 5, y, N.
+    pub applied5y_n: Option<f64>,
+    /// Commanded fingertip force 6, x, N (empty: fewer than 6 fingers).
+    pub f6x_n: Option<f64>,
+    /// Commanded fingertip force 6, y, N.
+    pub f6y_n: Option<f64>,
+    /// Equilibrating part of force 6, x, N.
+    pub fe6x_n: Option<f64>,
+    /// Equilibrating part of force 6, y, N.
+    pub fe6y_n: Option<f64>,
+    /// Friction angle of the equilibrating force 6, degrees.
+    pub theta6_before_deg: Option<f64>,
+    /// Friction angle of the commanded force 6, degrees.
+    pub theta6_deg: Option<f64>,
+    /// Contact 6 touched during the period.
+    #[serde(with = "opt_bit")]
+    pub touching6: Option<bool>,
+    /// Contact 6 slipped during the period.
+    #[serde(with = "opt_bit")]
+    pub slipping6: Option<bool>,
+    /// Force actually applied at contact 6, x, N.
+    pub applied6x_n: Option<f64>,
+    /// Applied force at contact 6, y, N.
+    pub applied6y_n: Option<f64>,
 }
 
 impl TrajectoryRow {
@@ -168,6 +309,252 @@ impl TrajectoryRow {
     pub fn slipping(&self) -> [bool; 2] {
         [self.slipping1, self.slipping2]
     }
+
+    /// Fingers 3 to 6's optional columns (`i` = 2..=5), or `None` for fingers 1, 2 and beyond 6.
+    fn slots(&self, i: usize) -> Option<FingerSlots<'_>> {
+        Some(match i {
+            2 => FingerSlots {
+                f: [
+                    &self.f3x_n,
+                    &self.f3y_n,
+                    &self.fe3x_n,
+                    &self.fe3y_n,
+                    &self.theta3_before_deg,
+                    &self.theta3_deg,
+                    &self.applied3x_n,
+                    &self.applied3y_n,
+                ],
+                bits: [&self.touching3, &self.slipping3],
+            },
+            3 => FingerSlots {
+                f: [
+                    &self.f4x_n,
+                    &self.f4y_n,
+                    &self.fe4x_n,
+                    &self.fe4y_n,
+                    &self.theta4_before_deg,
+                    &self.theta4_deg,
+                    &self.applied4x_n,
+                    &self.applied4y_n,
+                ],
+                bits: [&self.touching4, &self.slipping4],
+            },
+            4 => FingerSlots {
+                f: [
+                    &self.f5x_n,
+                    &self.f5y_n,
+                    &self.fe5x_n,
+                    &self.fe5y_n,
+                    &self.theta5_before_deg,
+                    &self.theta5_deg,
+                    &self.applied5x_n,
+                    &self.applied5y_n,
+                ],
+                bits: [&self.touching5, &self.slipping5],
+            },
+            5 => FingerSlots {
+                f: [
+                    &self.f6x_n,
+                    &self.f6y_n,
+                    &self.fe6x_n,
+                    &self.fe6y_n,
+                    &self.theta6_before_deg,
+                    &self.theta6_deg,
+                    &self.applied6x_n,
+                    &self.applied6y_n,
+                ],
+                bits: [&self.touching6, &self.slipping6],
+            },
+            _ => return None,
+        })
+    }
+
+    fn slots_mut(&mut self, i: usize) -> Option<FingerSlotsMut<'_>> {
+        Some(match i {
+            2 => FingerSlotsMut {
+                f: [
+                    &mut self.f3x_n,
+                    &mut self.f3y_n,
+                    &mut self.fe3x_n,
+                    &mut self.fe3y_n,
+                    &mut self.theta3_before_deg,
+                    &mut self.theta3_deg,
+                    &mut self.applied3x_n,
+                    &mut self.applied3y_n,
+                ],
+                bits: [&mut self.touching3, &mut self.slipping3],
+            },
+            3 => FingerSlotsMut {
+                f: [
+                    &mut self.f4x_n,
+                    &mut self.f4y_n,
+                    &mut self.fe4x_n,
+                    &mut self.fe4y_n,
+                    &mut self.theta4_before_deg,
+                    &mut self.theta4_deg,
+                    &mut self.applied4x_n,
+                    &mut self.applied4y_n,
+                ],
+                bits: [&mut self.touching4, &mut self.slipping4],
+            },
+            4 => FingerSlotsMut {
+                f: [
+                    &mut self.f5x_n,
+                    &mut self.f5y_n,
+                    &mut self.fe5x_n,
+                    &mut self.fe5y_n,
+                    &mut self.theta5_before_deg,
+                    &mut self.theta5_deg,
+                    &mut self.applied5x_n,
+                    &mut self.applied5y_n,
+                ],
+                bits: [&mut self.touching5, &mut self.slipping5],
+            },
+            5 => FingerSlotsMut {
+                f: [
+                    &mut self.f6x_n,
+                    &mut self.f6y_n,
+                    &mut self.fe6x_n,
+                    &mut self.fe6y_n,
+                    &mut self.theta6_before_deg,
+                    &mut self.theta6_deg,
+                    &mut self.applied6x_n,
+                    &mut self.applied6y_n,
+                ],
+                bits: [&mut self.touching6, &mut self.slipping6],
+            },
+            _ => return None,
+        })
+    }
+
+    /// Finger `i + 1`'s columns (`i` from 0): fingers 1 and 2 always; fingers 3 to 6 when the
+    /// run has them (their columns filled), else `None`.
+    pub fn finger(&self, i: usize) -> Option<FingerRow> {
+        match i {
+            0 => Some(FingerRow {
+                force_n: [self.f1x_n, self.f1y_n],
+                equilibrating_n: [self.fe1x_n, self.fe1y_n],
+                theta_before_deg: self.theta1_before_deg,
+                theta_deg: self.theta1_deg,
+                touching: self.touching1,
+                slipping: self.slipping1,
+                applied_n: [self.applied1x_n, self.applied1y_n],
+            }),
+            1 => Some(FingerRow {
+                force_n: [self.f2x_n, self.f2y_n],
+                equilibrating_n: [self.fe2x_n, self.fe2y_n],
+                theta_before_deg: self.theta2_before_deg,
+                theta_deg: self.theta2_deg,
+                touching: self.touching2,
+                slipping: self.slipping2,
+                applied_n: [self.applied2x_n, self.applied2y_n],
+            }),
+            _ => {
+                let s = self.slots(i)?;
+                let [fx, fy, ex, ey, tb, t, ax, ay] = s.f.map(|v| *v);
+                let [touching, slipping] = s.bits.map(|v| *v);
+                Some(FingerRow {
+                    force_n: [fx?, fy?],
+                    equilibrating_n: [ex?, ey?],
+                    theta_before_deg: tb?,
+                    theta_deg: t?,
+                    touching: touching?,
+                    slipping: slipping?,
+                    applied_n: [ax?, ay?],
+                })
+            }
+        }
+    }
+
+    /// Sets finger `i + 1`'s columns (`i` from 0); `None` empties the columns of fingers 3 to
+    /// 6 (fingers 1 and 2 always have theirs: `None` leaves them as they are). Beyond finger 6
+    /// nothing happens.
+    pub fn set_finger(&mut self, i: usize, f: Option<FingerRow>) {
+        match (i, f) {
+            (0, Some(f)) => {
+                [self.f1x_n, self.f1y_n] = f.force_n;
+                [self.fe1x_n, self.fe1y_n] = f.equilibrating_n;
+                self.theta1_before_deg = f.theta_before_deg;
+                self.theta1_deg = f.theta_deg;
+                self.touching1 = f.touching;
+                self.slipping1 = f.slipping;
+                [self.applied1x_n, self.applied1y_n] = f.applied_n;
+            }
+            (1, Some(f)) => {
+                [self.f2x_n, self.f2y_n] = f.force_n;
+                [self.fe2x_n, self.fe2y_n] = f.equilibrating_n;
+                self.theta2_before_deg = f.theta_before_deg;
+                self.theta2_deg = f.theta_deg;
+                self.touching2 = f.touching;
+                self.slipping2 = f.slipping;
+                [self.applied2x_n, self.applied2y_n] = f.applied_n;
+            }
+            (0 | 1, None) => {}
+            (_, f) => {
+                let Some(s) = self.slots_mut(i) else { return };
+                let values = f.map(|f| {
+                    [
+                        f.force_n[0],
+                        f.force_n[1],
+                        f.equilibrating_n[0],
+                        f.equilibrating_n[1],
+                        f.theta_before_deg,
+                        f.theta_deg,
+                        f.applied_n[0],
+                        f.applied_n[1],
+                    ]
+                });
+                for (k, slot) in s.f.into_iter().enumerate() {
+                    *slot = values.map(|v| v[k]);
+                }
+                let [touching, slipping] = s.bits;
+                *touching = f.map(|f| f.touching);
+                *slipping = f.map(|f| f.slipping);
+            }
+        }
+    }
+
+    /// The number of fingers of the row: 2, plus fingers 3, 4, ... while their columns are
+    /// filled.
+    pub fn n_fingers(&self) -> usize {
+        (2..MAX_FINGERS)
+            .find(|&i| self.finger(i).is_none())
+            .unwrap_or(MAX_FINGERS)
+    }
+
+    /// The row's fingers in order (see [`Self::n_fingers`]).
+    pub fn fingers(&self) -> impl Iterator<Item = FingerRow> + '_ {
+        (0..self.n_fingers()).filter_map(|i| self.finger(i))
+    }
+
+    /// The first finger (`i` from 0) whose optional columns are filled in part only, or
+    /// filled after an empty finger: the row is malformed.
+    pub fn inconsistent_finger(&self) -> Option<usize> {
+        let n = self.n_fingers();
+        (2..MAX_FINGERS).find(|&i| {
+            self.slots(i).is_some_and(|s| {
+                let filled = s.f.iter().filter(|v| v.is_some()).count()
+                    + s.bits.iter().filter(|v| v.is_some()).count();
+                if i < n {
+                    filled != 10
+                } else {
+                    filled != 0
+                }
+            })
+        })
+    }
+}
+
+/// References to the optional columns of one finger (3 to 6): the eight numbers in the order
+/// f x, f y, fe x, fe y, theta before, theta, applied x, applied y; touching, slipping.
+struct FingerSlots<'a> {
+    f: [&'a Option<f64>; 8],
+    bits: [&'a Option<bool>; 2],
+}
+
+struct FingerSlotsMut<'a> {
+    f: [&'a mut Option<f64>; 8],
+    bits: [&'a mut Option<bool>; 2],
 }
 
 /// Why a record file could not be written or read.
@@ -187,6 +574,16 @@ pub enum RecordError {
         /// The csv crate's error.
         source: csv::Error,
     },
+    /// A trajectory row has the columns of a finger beyond the second filled in part, or
+    /// after an absent finger.
+    Fingers {
+        /// The file.
+        path: PathBuf,
+        /// The row (1 for the first after the header).
+        row: usize,
+        /// The finger (1 to 6).
+        finger: usize,
+    },
     /// A JSON record is malformed or lacks a key (the message names it, with line and column).
     Json {
         /// The file.
@@ -201,6 +598,12 @@ impl std::fmt::Display for RecordError {
         match self {
             Self::Io { path, source } => write!(f, "{}: {source}", path.display()),
             Self::Csv { path, source } => write!(f, "{}: {source}", path.display()),
+            Self::Fingers { path, row, finger } => write!(
+                f,
+                "{}: row {row}: the columns of finger {finger} are filled in part, or after an \
+                 absent finger",
+                path.display()
+            ),
             Self::Json { path, source } => write!(f, "{}: {source}", path.display()),
         }
     }
@@ -212,6 +615,7 @@ impl std::error::Error for RecordError {
             Self::Io { source, .. } => Some(source),
             Self::Csv { source, .. } => Some(source),
             Self::Json { source, .. } => Some(source),
+            Self::Fingers { .. } => None,
         }
     }
 }
@@ -291,12 +695,23 @@ pub fn read_trajectory(path: &Path) -> Result<Vec<TrajectoryRow>, RecordError> {
         path: path.to_path_buf(),
         source,
     })?;
-    r.deserialize()
+    let rows = r
+        .deserialize()
         .collect::<Result<Vec<TrajectoryRow>, _>>()
         .map_err(|source| RecordError::Csv {
             path: path.to_path_buf(),
             source,
-        })
+        })?;
+    for (i, row) in rows.iter().enumerate() {
+        if let Some(f) = row.inconsistent_finger() {
+            return Err(RecordError::Fingers {
+                path: path.to_path_buf(),
+                row: i + 1,
+                finger: f + 1,
+            });
+        }
+    }
+    Ok(rows)
 }
 
 /// Writes a JSON record (pretty, with a final newline).
@@ -740,8 +1155,10 @@ pub struct RunFigures {
     pub max_friction_angle_deg: f64,
     /// Periods in which a finger would pull.
     pub pulling_periods: u64,
-    /// Friction angles at the end, degrees.
-    pub final_friction_angles_deg: [f64; 2],
+    /// Largest commanded friction angle of each finger, degrees.
+    pub max_friction_angles_deg: Vec<f64>,
+    /// Friction angles at the end, one per finger, degrees.
+    pub final_friction_angles_deg: Vec<f64>,
     /// The internal force.
     pub k_n: KRange,
     /// The state at the end.
@@ -823,7 +1240,8 @@ mod tests {
         std::env::temp_dir().join(format!("grasp-records-{}-{name}", std::process::id()))
     }
 
-    /// The columns grasp-demo's and the fault tests' readers look up by name.
+    /// The columns grasp-demo's and the fault tests' readers look up by name (the two-finger
+    /// file's, in its order).
     const READERS_COLUMNS: [&str; 32] = [
         "t_s",
         "x_m",
@@ -859,6 +1277,28 @@ mod tests {
         "late",
     ];
 
+    /// Every column: the two-finger ones, then ten per finger 3 to 6 (protocol-v2 spec).
+    fn all_columns() -> Vec<String> {
+        let mut c: Vec<String> = READERS_COLUMNS.iter().map(|s| s.to_string()).collect();
+        for i in 3..=6 {
+            for name in [
+                format!("f{i}x_n"),
+                format!("f{i}y_n"),
+                format!("fe{i}x_n"),
+                format!("fe{i}y_n"),
+                format!("theta{i}_before_deg"),
+                format!("theta{i}_deg"),
+                format!("touching{i}"),
+                format!("slipping{i}"),
+                format!("applied{i}x_n"),
+                format!("applied{i}y_n"),
+            ] {
+                c.push(name);
+            }
+        }
+        c
+    }
+
     fn row(i: u32) -> TrajectoryRow {
         TrajectoryRow {
             t_s: f64::from(i) * 1e-3,
@@ -881,7 +1321,92 @@ mod tests {
     #[test]
     fn trajectory_columns_are_the_ones_the_readers_know() {
         let header = trajectory_header().unwrap();
-        assert_eq!(header.iter().collect::<Vec<_>>(), READERS_COLUMNS);
+        assert_eq!(header.iter().collect::<Vec<_>>(), all_columns());
+        assert_eq!(header.len(), 72);
+    }
+
+    fn finger(i: usize) -> FingerRow {
+        let x = i as f64;
+        FingerRow {
+            force_n: [x, -x],
+            equilibrating_n: [0.5 * x, 1.0 / 3.0],
+            theta_before_deg: 10.0 + x,
+            theta_deg: 20.0 + x,
+            touching: i.is_multiple_of(2),
+            slipping: i == 3,
+            applied_n: [x + 0.25, -1e-300],
+        }
+    }
+
+    #[test]
+    fn a_two_finger_row_leaves_the_columns_of_fingers_3_to_6_empty() {
+        let p = scratch("two-fingers.csv");
+        let mut w = TrajectoryWriter::create(&p).unwrap();
+        w.write(&row(0)).unwrap();
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let line = text.lines().nth(1).unwrap();
+        // The two-finger cells, then 40 empty ones.
+        assert!(line.ends_with(&",".repeat(40)), "{line}");
+        let back = read_trajectory(&p).unwrap();
+        let _ = std::fs::remove_file(&p);
+        assert_eq!(back[0].n_fingers(), 2);
+        assert_eq!(back[0].finger(2), None);
+        assert_eq!(back[0].fingers().count(), 2);
+    }
+
+    #[test]
+    fn fingers_3_to_6_round_trip_through_their_columns() {
+        for n in 3..=6 {
+            let p = scratch(&format!("fingers-{n}.csv"));
+            let mut r = row(1);
+            for i in 0..n {
+                r.set_finger(i, Some(finger(i)));
+            }
+            assert_eq!(r.n_fingers(), n);
+            let mut w = TrajectoryWriter::create(&p).unwrap();
+            w.write(&r).unwrap();
+            w.finish().unwrap();
+            let text = std::fs::read_to_string(&p).unwrap();
+            let cells: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+            assert_eq!(cells.len(), 72);
+            let empty = cells.iter().filter(|c| c.is_empty()).count();
+            assert_eq!(empty, 10 * (6 - n), "{n} fingers");
+            let at = |name: &str| cells[all_columns().iter().position(|c| c == name).unwrap()];
+            assert_eq!((at("touching3"), at("slipping3")), ("1", "0"));
+            let back = read_trajectory(&p).unwrap();
+            let _ = std::fs::remove_file(&p);
+            assert_eq!(back[0], r);
+            let fingers: Vec<FingerRow> = back[0].fingers().collect();
+            assert_eq!(fingers, (0..n).map(finger).collect::<Vec<_>>());
+            // Emptying a finger again.
+            let mut r = back[0];
+            r.set_finger(n - 1, None);
+            assert_eq!(r.n_fingers(), n - 1);
+        }
+    }
+
+    #[test]
+    fn a_finger_filled_in_part_or_after_a_gap_is_refused_naming_row_and_finger() {
+        let mut part = row(0);
+        part.set_finger(2, Some(finger(2)));
+        part.theta3_deg = None;
+        let mut gap = row(0);
+        gap.set_finger(3, Some(finger(3)));
+        for (name, bad, f) in [("part", part, 3), ("gap", gap, 4)] {
+            assert_eq!(bad.inconsistent_finger(), Some(f - 1));
+            let p = scratch(&format!("fingers-{name}.csv"));
+            let mut w = TrajectoryWriter::create(&p).unwrap();
+            w.write(&row(0)).unwrap();
+            w.write(&bad).unwrap();
+            w.finish().unwrap();
+            let e = read_trajectory(&p).unwrap_err();
+            let _ = std::fs::remove_file(&p);
+            assert!(matches!(e, RecordError::Fingers { row: 2, finger, .. } if finger == f));
+            assert!(e
+                .to_string()
+                .contains(&format!("row 2: the columns of finger {f}")));
+        }
     }
 
     #[test]
@@ -896,7 +1421,7 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 4);
-        assert_eq!(lines[0], READERS_COLUMNS.join(","));
+        assert_eq!(lines[0], all_columns().join(","));
         // Booleans are 0/1 and every cell parses as an f64 (the by-name readers parse all).
         let cells: Vec<&str> = lines[2].split(',').collect();
         let at = |name: &str| cells[READERS_COLUMNS.iter().position(|c| *c == name).unwrap()];
@@ -909,7 +1434,12 @@ mod tests {
             ),
             ("0", "1", "0", "1")
         );
-        assert!(cells.iter().all(|c| c.parse::<f64>().is_ok()), "{cells:?}");
+        assert!(
+            cells[..READERS_COLUMNS.len()]
+                .iter()
+                .all(|c| c.parse::<f64>().is_ok()),
+            "{cells:?}"
+        );
         let back = read_trajectory(&p).unwrap();
         let _ = std::fs::remove_file(&p);
         assert_eq!(back.len(), 3);
@@ -946,7 +1476,7 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         let back = read_trajectory(&p).unwrap();
         let _ = std::fs::remove_file(&p);
-        assert_eq!(text, format!("{}\n", READERS_COLUMNS.join(",")));
+        assert_eq!(text, format!("{}\n", all_columns().join(",")));
         assert!(back.is_empty());
     }
 
@@ -959,7 +1489,7 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         let (header, line) = text.split_once('\n').unwrap();
         let late = READERS_COLUMNS.len() - 1;
-        let mut cells: Vec<&str> = line.trim_end().split(',').collect();
+        let mut cells: Vec<&str> = line.trim_end_matches(['\r', '\n']).split(',').collect();
         cells[late] = "2";
         std::fs::write(&p, format!("{header}\n{}\n", cells.join(","))).unwrap();
         let e = read_trajectory(&p).unwrap_err();

@@ -4,9 +4,9 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use grasp_config::{GainSource, GainsError, Scenario, TimingMode};
+use grasp_config::{GainSource, GainsError, Scenario, ScenarioError, TimingMode};
 use grasp_core::controller::{ConfigError, Controller, ControllerSpec};
-use grasp_core::gains;
+use grasp_core::gains::GainTable;
 use grasp_core::policy::GripPolicy;
 use grasp_ipc::{
     cleanup_dead_nodes, CommandSample, ControllerLink, DecodeError, LinkError, SensorSample,
@@ -48,6 +48,8 @@ pub struct LoopConfig {
 pub enum LoopError {
     /// No gain table for the scenario, or a stale one.
     Gain(GainsError),
+    /// The scenario does not make a controller of this many fingers.
+    Scenario(ScenarioError),
     /// The controller rejected its configuration.
     Config(ConfigError),
     /// A histogram could not be made.
@@ -62,6 +64,7 @@ impl std::fmt::Display for LoopError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Gain(e) => write!(f, "{e}"),
+            Self::Scenario(e) => write!(f, "{e}"),
             Self::Config(e) => write!(f, "controller: {e}"),
             Self::Histogram(e) => write!(f, "histogram: {e:?}"),
             Self::Link(e) => write!(f, "{e}"),
@@ -74,6 +77,7 @@ impl std::error::Error for LoopError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Gain(e) => Some(e),
+            Self::Scenario(e) => Some(e),
             Self::Link(e) => Some(e),
             Self::ProtocolMismatch(e) => Some(e),
             Self::Config(_) | Self::Histogram(_) => None,
@@ -248,21 +252,27 @@ pub fn peak_rss_kb() -> Option<u64> {
 /// The controller spec of a scenario, with the gain precomputed on the host (a gains file, or
 /// the table grasp-core compiles in for the scenario's name). Nothing here solves a Riccati
 /// equation; a missing or stale table is refused with the command that makes a fresh one.
-pub fn build_spec(
+///
+/// `K` fingers (`R = 2K`): `compiled` are the tables of that many fingers compiled into
+/// grasp-core (`gains::ALL`, `gains::ALL_3`, none for more); a scenario with another number of
+/// contacts is refused.
+pub fn build_spec<const K: usize, const R: usize>(
     s: &Scenario,
     scenario_path: &Path,
     gains_file: Option<&Path>,
-) -> Result<(ControllerSpec, GainSource), LoopError> {
-    let (gain, source) = grasp_config::gains::resolve(s, scenario_path, gains_file, gains::ALL)
+    compiled: &[GainTable<K, R>],
+) -> Result<(ControllerSpec<K, R>, GainSource), LoopError> {
+    let (gain, source) = grasp_config::gains::resolve(s, scenario_path, gains_file, compiled)
         .map_err(LoopError::Gain)?;
-    Ok((s.spec(gain), source))
+    let spec = s.spec_k::<K, R>(gain).map_err(LoopError::Scenario)?;
+    Ok((spec, source))
 }
 
 /// Builds the controller for a spec and a policy.
-pub fn build_controller(
-    spec: &ControllerSpec,
+pub fn build_controller<const K: usize, const R: usize>(
+    spec: &ControllerSpec<K, R>,
     policy: GripPolicy,
-) -> Result<Controller<f64>, LoopError> {
+) -> Result<Controller<f64, K, R>, LoopError> {
     Controller::with_policy(spec, policy).map_err(LoopError::Config)
 }
 
@@ -323,9 +333,9 @@ fn recv(
 
 /// After the plant was lost: clean up a dead node, then (unless told to exit) wait for a new
 /// plant. `Some(reason)` ends the loop.
-fn lose_plant(
+fn lose_plant<const K: usize, const R: usize>(
     link: &ControllerLink,
-    sup: &mut Supervisor<'_>,
+    sup: &mut Supervisor<'_, K, R>,
     cfg: &LoopConfig,
     stop: &AtomicBool,
     dead: bool,
@@ -385,12 +395,14 @@ fn lose_plant(
 /// small object inside every send (`Publisher::loan_uninit`, see grasp-ipc), and the fault
 /// path (the liveness check reads node files, the dead-node clean-up, the wait for a new
 /// plant).
-pub fn serve(
-    ctrl: &Controller<f64>,
+pub fn serve<const K: usize, const R: usize>(
+    ctrl: &Controller<f64, K, R>,
     cfg: &LoopConfig,
     stop: &AtomicBool,
 ) -> Result<LoopReport, LoopError> {
     let mut link = ControllerLink::open(&cfg.run_id, cfg.wait)?;
+    // A plant of another number of contacts is refused like one of another version.
+    link.expect_count(K);
     let grant = rt::setup(cfg.cpu, cfg.fifo);
     for r in &grant.refusals {
         eprintln!("rt-loop: {r}");

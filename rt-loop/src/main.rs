@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use grasp_config::{Scenario, ScenarioError, TimingMode};
+use grasp_core::gains::{self, GainTable};
 use grasp_core::policy::GripPolicy;
 use grasp_ipc::WaitMode;
 use grasp_records::{EndReason, RecordError};
@@ -168,8 +169,40 @@ fn run(a: Args) -> Result<EndReason, Failure> {
         }
         supervisor.stale_after_periods = n;
     }
+    let cfg = LoopConfig {
+        run_id: a.run_id.clone(),
+        wait: a.wait,
+        peer_timeout,
+        cpu: a.cpu,
+        fifo,
+        supervisor,
+        exit_on_plant_loss: a.exit_on_plant_loss,
+        plant_loss_timeout: (!plant_loss_timeout.is_zero()).then_some(plant_loss_timeout),
+    };
+    // One monomorphised controller and loop per number of fingers, chosen here once.
+    match scenario.fingers() {
+        3 => run_k::<3, 6>(&a, &scenario, &cfg, unpinned_spin, gains::ALL_3),
+        4 => run_k::<4, 8>(&a, &scenario, &cfg, unpinned_spin, &[]),
+        5 => run_k::<5, 10>(&a, &scenario, &cfg, unpinned_spin, &[]),
+        6 => run_k::<6, 12>(&a, &scenario, &cfg, unpinned_spin, &[]),
+        // Two, and any other count (which the scenario's validation refuses already, and the
+        // gain lookup would refuse naming it).
+        _ => run_k::<2, 4>(&a, &scenario, &cfg, unpinned_spin, gains::ALL),
+    }
+}
+
+/// The run with a controller of `K` fingers (`R = 2K`), on the gain tables of that many
+/// fingers compiled in (`compiled`).
+fn run_k<const K: usize, const R: usize>(
+    a: &Args,
+    scenario: &Scenario,
+    cfg: &LoopConfig,
+    unpinned_spin: bool,
+    compiled: &[GainTable<K, R>],
+) -> Result<EndReason, Failure> {
     let (spec, gain_source) =
-        control::build_spec(&scenario, &a.scenario, a.gains.as_deref()).map_err(Failure::Setup)?;
+        control::build_spec::<K, R>(scenario, &a.scenario, a.gains.as_deref(), compiled)
+            .map_err(Failure::Setup)?;
     let policy = a.policy.unwrap_or(spec.policy);
     let ctrl = control::build_controller(&spec, policy).map_err(Failure::Setup)?;
     eprintln!("rt-loop: gain from the {gain_source}");
@@ -180,17 +213,7 @@ fn run(a: Args) -> Result<EndReason, Failure> {
         );
     }
     let stop = rt::termination_flag().map_err(Failure::Signals)?;
-    let cfg = LoopConfig {
-        run_id: a.run_id,
-        wait: a.wait,
-        peer_timeout,
-        cpu: a.cpu,
-        fifo,
-        supervisor,
-        exit_on_plant_loss: a.exit_on_plant_loss,
-        plant_loss_timeout: (!plant_loss_timeout.is_zero()).then_some(plant_loss_timeout),
-    };
-    let rep = control::serve(&ctrl, &cfg, &stop).map_err(Failure::Loop)?;
+    let rep = control::serve(&ctrl, cfg, &stop).map_err(Failure::Loop)?;
     let record = rep.record(&RunInfo {
         policy,
         mode: a.mode,

@@ -64,6 +64,11 @@
 //! scenario starts at rest at the springs' rest pose, where no force is needed). The command
 //! carries [`SAFE_HOLD_FLAG`] in `flags`, its friction angles and grip status are those of the
 //! hold forces at the last measured angle, and `compute_ns` is 0.
+//!
+//! More than two fingers (`K > 2`): the internal forces `P_i - Fe_i` of the last held command,
+//! kept in the object frame and turned to the last measured angle, take the place of `k u`;
+//! `k_n` is their norm, and a finger whose hold force is zero (within [`HOLD_UNUSED_N`]) counts
+//! neither as pulling nor as slipping.
 
 use grasp_config::{Scenario, TimingMode};
 use grasp_core::controller::{ControlOutput, Controller};
@@ -138,7 +143,12 @@ impl Reject {
             DecodeError::NonFinite { .. } => Some(Self::NonFinite),
             DecodeError::BadMagic { .. } => Some(Self::BadMagic),
             DecodeError::WrongKind { .. } => Some(Self::WrongKind),
-            DecodeError::VersionMismatch { .. } => None,
+            // A plant of another version, another number of contacts, or one that writes where
+            // its count says nothing is: refused altogether, never misread.
+            DecodeError::VersionMismatch { .. }
+            | DecodeError::BadCount { .. }
+            | DecodeError::CountMismatch { .. }
+            | DecodeError::UnusedNotZero { .. } => None,
         }
     }
 }
@@ -289,18 +299,41 @@ pub enum Action {
     Ignore,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct HoldState {
-    equilibrating: [f64; 4],
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct HoldState<const R: usize> {
+    /// The last command's equilibrating part, base frame.
+    equilibrating: [f64; R],
+    /// The last held command's k (two fingers) or the norm of its internal forces (more).
     k: f64,
     k_source: u8,
+    /// The last measured angle.
     phi: f64,
+    /// More than two fingers: the last held command's internal forces `P - Fe`, object frame.
+    internal_obj: [f64; R],
 }
 
-/// The per-run state machine (see the module documentation).
+impl<const R: usize> Default for HoldState<R> {
+    fn default() -> Self {
+        Self {
+            equilibrating: [0.0; R],
+            k: 0.0,
+            k_source: 0,
+            phi: 0.0,
+            internal_obj: [0.0; R],
+        }
+    }
+}
+
+/// More than two fingers: a hold force whose components are both within this many newtons of
+/// zero leaves its finger unused (it counts neither as pulling nor as slipping, as in
+/// `grasp_core::controller`).
+pub const HOLD_UNUSED_N: f64 = 1e-9;
+
+/// The per-run state machine (see the module documentation), for a controller of `K` fingers
+/// (`R = 2K` force components; two by default).
 #[derive(Clone, Debug)]
-pub struct Supervisor<'c> {
-    ctrl: &'c Controller<f64>,
+pub struct Supervisor<'c, const K: usize = 2, const R: usize = 4> {
+    ctrl: &'c Controller<f64, K, R>,
     cfg: SupervisorConfig,
     last_seq: Option<u64>,
     last_time_ns: u64,
@@ -313,16 +346,16 @@ pub struct Supervisor<'c> {
     next_hold_ns: u64,
     next_liveness_ns: u64,
     plant_ns: u64,
-    hold: HoldState,
+    hold: HoldState<R>,
     /// Counters.
     pub counters: Counters,
     /// Transitions.
     pub events: EventLog,
 }
 
-impl<'c> Supervisor<'c> {
+impl<'c, const K: usize, const R: usize> Supervisor<'c, K, R> {
     /// A supervisor for a controller.
-    pub fn new(ctrl: &'c Controller<f64>, cfg: SupervisorConfig) -> Self {
+    pub fn new(ctrl: &'c Controller<f64, K, R>, cfg: SupervisorConfig) -> Self {
         Self {
             ctrl,
             cfg,
@@ -524,7 +557,7 @@ impl<'c> Supervisor<'c> {
     fn controlled(
         &mut self,
         cmd: CommandSample,
-        out: &ControlOutput<f64>,
+        out: &ControlOutput<f64, K, R>,
         phi: f64,
         now_ns: u64,
     ) -> Action {
@@ -539,6 +572,20 @@ impl<'c> Supervisor<'c> {
         if out.status == GripStatus::Held {
             self.hold.k = out.k_n;
             self.hold.k_source = out.source as u8;
+            if K != 2 {
+                // Into the object frame, where the internal forces keep their shape.
+                let (sin, cos) = phi.sin_cos();
+                for ((q, p), e) in self
+                    .hold
+                    .internal_obj
+                    .chunks_exact_mut(2)
+                    .zip(out.forces_n.chunks_exact(2))
+                    .zip(out.equilibrating_n.chunks_exact(2))
+                {
+                    let r = rotate([p[0] - e[0], p[1] - e[1]], -sin, cos);
+                    q.copy_from_slice(&r);
+                }
+            }
         }
         Action::Control(
             cmd,
@@ -569,35 +616,73 @@ impl<'c> Supervisor<'c> {
         let h = &self.hold;
         let g = self.ctrl.grasp();
         let (sin, cos) = h.phi.sin_cos();
-        let u = rotate(g.u, sin, cos);
-        let n = [
-            rotate(g.normals[0], sin, cos),
-            rotate(g.normals[1], sin, cos),
-        ];
         let e = h.equilibrating;
-        let p = [
-            e[0] + h.k * u[0],
-            e[1] + h.k * u[1],
-            e[2] - h.k * u[0],
-            e[3] - h.k * u[1],
-        ];
-        let theta = [angle_of(n[0], [p[0], p[1]]), angle_of(n[1], [p[2], p[3]])];
-        let before = [angle_of(n[0], [e[0], e[1]]), angle_of(n[1], [e[2], e[3]])];
+        let mut p = e;
+        if K == 2 {
+            let u = rotate(g.u, sin, cos);
+            p[0] = e[0] + h.k * u[0];
+            p[1] = e[1] + h.k * u[1];
+            p[2] = e[2] - h.k * u[0];
+            p[3] = e[3] - h.k * u[1];
+        } else {
+            for ((pc, ec), q) in p
+                .chunks_exact_mut(2)
+                .zip(e.chunks_exact(2))
+                .zip(h.internal_obj.chunks_exact(2))
+            {
+                let r = rotate([q[0], q[1]], sin, cos);
+                pc[0] = ec[0] + r[0];
+                pc[1] = ec[1] + r[1];
+            }
+        }
+        let mut theta = [0.0; K];
+        let mut before = [0.0; K];
         let cone = self.cfg.mu.atan();
-        let pushes = |i: usize, f: [f64; 2]| n[i][0] * f[0] + n[i][1] * f[1] > 0.0;
-        let status = if !(pushes(0, [p[0], p[1]]) && pushes(1, [p[2], p[3]])) {
+        let (mut pushing, mut inside, mut used) = (true, true, 0usize);
+        for (i, ((n_obj, pc), ec)) in g
+            .normals
+            .iter()
+            .zip(p.chunks_exact(2))
+            .zip(e.chunks_exact(2))
+            .enumerate()
+        {
+            let n = rotate(*n_obj, sin, cos);
+            let (f, fe) = ([pc[0], pc[1]], [ec[0], ec[1]]);
+            let t = angle_of(n, f);
+            if let (Some(dst), Some(b)) = (theta.get_mut(i), before.get_mut(i)) {
+                *dst = t;
+                *b = angle_of(n, fe);
+            }
+            // Two fingers: both must push; more: the fingers that carry a force.
+            if K > 2 && f[0].abs() <= HOLD_UNUSED_N && f[1].abs() <= HOLD_UNUSED_N {
+                continue;
+            }
+            used += 1;
+            pushing &= n[0] * f[0] + n[1] * f[1] > 0.0;
+            inside &= t <= cone;
+        }
+        let status = if !(pushing && used > 0) {
             GripStatus::Pulling
-        } else if theta.iter().any(|t| *t > cone) {
+        } else if !inside {
             GripStatus::SlipRisk
         } else {
             GripStatus::Held
         };
-        let mut cmd = CommandSample::new(seq);
-        cmd.forces_n = p;
-        cmd.equilibrating_n = e;
+        // K <= MAX_FINGERS (the controller's), well within u8.
+        let fingers = u8::try_from(K).unwrap_or(u8::MAX);
+        let mut cmd = CommandSample::new(seq, fingers);
+        if let (Some(f), Some(fe), Some(tb), Some(t)) = (
+            cmd.forces_n.get_mut(..R),
+            cmd.equilibrating_n.get_mut(..R),
+            cmd.theta_before_rad.get_mut(..K),
+            cmd.theta_rad.get_mut(..K),
+        ) {
+            f.copy_from_slice(&p);
+            fe.copy_from_slice(&e);
+            tb.copy_from_slice(&before);
+            t.copy_from_slice(&theta);
+        }
         cmd.k_n = h.k;
-        cmd.theta_before_rad = before;
-        cmd.theta_rad = theta;
         cmd.grip_status = status as u8;
         cmd.k_source = if h.k == 0.0 {
             KSource::Zero as u8
@@ -608,7 +693,7 @@ impl<'c> Supervisor<'c> {
         if cmd.validate().is_err() {
             // Unreachable with finite inputs (every number above comes from a validated
             // command); never send a non-finite hold: zero force instead.
-            let mut z = CommandSample::new(seq);
+            let mut z = CommandSample::new(seq, fingers);
             z.grip_status = GripStatus::Pulling as u8;
             z.flags = SAFE_HOLD_FLAG;
             return z;
@@ -737,7 +822,7 @@ mod tests {
     }
 
     fn sample(seq: u64, state: [f64; 6]) -> SensorSample {
-        SensorSample::new(seq, 1000 + seq * T, state, 0)
+        SensorSample::new(seq, 1000 + seq * T, state, 0, 2)
     }
 
     fn near_target(i: u64) -> [f64; 6] {
@@ -794,7 +879,7 @@ mod tests {
         let ctrl = Controller::new(&PAPER).unwrap();
         let mut sut = Supervisor::new(&ctrl, cfg());
         controlled(sut.on_sample(&sample(500, near_target(0)), 0));
-        let s = SensorSample::new(0, 1000 + 900 * T, near_target(1), 0);
+        let s = SensorSample::new(0, 1000 + 900 * T, near_target(1), 0, 2);
         controlled(sut.on_sample(&s, T));
         assert_eq!(sut.counters.seq_restarts, 1);
         assert_eq!(sut.events.to_vec()[0].kind, EventKind::SeqRestart);
@@ -886,7 +971,7 @@ mod tests {
         sut.hold.equilibrating = [0.5, 1.0, 0.5, 1.0];
         let h = sut.hold_command(7);
         assert_eq!(h.k_n, a.k_n);
-        assert_eq!(h.equilibrating_n, [0.5, 1.0, 0.5, 1.0]);
+        assert_eq!(h.equilibrating(), [0.5, 1.0, 0.5, 1.0]);
         let u = ctrl.grasp().u;
         assert!((h.forces_n[0] - (0.5 + a.k_n * u[0])).abs() < 1e-12);
         assert!((h.forces_n[3] - (1.0 - a.k_n * u[1])).abs() < 1e-12);
@@ -899,7 +984,7 @@ mod tests {
         let mut bad = near_target(0);
         bad[1] = 1e6;
         let h = held(sut.on_sample(&sample(0, bad), 0));
-        assert_eq!(h.forces_n, [0.0; 4]);
+        assert_eq!(h.forces_n, [0.0; 12]);
         assert!(h.validate().is_ok());
     }
 
@@ -998,7 +1083,7 @@ mod tests {
         assert!(sut.on_tick(50 * T).is_none(), "no heartbeat to nobody");
         sut.plant_back(60 * T);
         // Numbered from 0 again, with an earlier time stamp than before: still accepted.
-        let s = SensorSample::new(0, 10, near_target(1), 0);
+        let s = SensorSample::new(0, 10, near_target(1), 0, 2);
         controlled(sut.on_sample(&s, 61 * T));
         assert!(!sut.is_stale());
         let c = sut.counters;

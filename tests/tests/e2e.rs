@@ -50,7 +50,7 @@ fn paper_scenario_converges_without_losing_a_contact_and_lqr_alone_does_not() {
         (0, 0, 0)
     );
     // Equal friction angles at the end (the min-max optimum is a crossing).
-    let f = s.final_friction_angles_deg;
+    let f = &s.final_friction_angles_deg;
     assert!((f[0] - f[1]).abs() < 1e-6, "{f:?}");
     assert!((s.final_state[0] - 0.3345).abs() < 1e-3);
     assert!((s.final_state[2] - 0.4456).abs() < 1e-3);
@@ -100,7 +100,12 @@ fn the_readme_figures_of_the_lockstep_paper_run_are_those_of_the_code() {
     let r = |v: f64, digits: i32| (v * 10f64.powi(digits)).round() / 10f64.powi(digits);
     assert_eq!(s.settling_time_s.map(|t| r(t, 3)), Some(0.422), "{s:#?}");
     assert_eq!(r(s.max_friction_angle_deg, 2), 50.74);
-    assert_eq!(s.final_friction_angles_deg.map(|a| r(a, 2)), [42.08, 42.08]);
+    let angles: Vec<f64> = s
+        .final_friction_angles_deg
+        .iter()
+        .map(|a| r(*a, 2))
+        .collect();
+    assert_eq!(angles, [42.08, 42.08]);
     assert_eq!(r(s.k_n.min, 2), -3.65);
     assert_eq!(r(s.k_n.r#final, 2), -3.64);
     assert_eq!((s.slip_events, s.contact_losses), (0, 0));
@@ -152,7 +157,7 @@ fn pair(run_id: &str, plant_args: &[&str], ctl_env: Option<(&str, &str)>) -> (Gu
 #[test]
 fn protocol_version_mismatch_is_refused_by_the_controller() {
     let id = grasp_ipc::unique_run_id();
-    // The plant stamps version 2; this rt-loop speaks 1.
+    // The plant stamps version 1 (a peer of the two-finger protocol); this rt-loop speaks 2.
     let mut ctl = Command::new(bin("rt-loop"));
     ctl.arg(paper())
         .args(["--run-id", &id, "--wait", "event", "--fifo", "0"]);
@@ -161,14 +166,14 @@ fn protocol_version_mismatch_is_refused_by_the_controller() {
     plant
         .arg(paper())
         .args(["--run-id", &id, "--wait", "event", "--fifo", "0"])
-        .env("GRASP_PROTOCOL_VERSION_OVERRIDE", "2");
+        .env("GRASP_PROTOCOL_VERSION_OVERRIDE", "1");
     let plant = Guard::spawn("plant-sim", plant);
     let c = ctl.wait(Duration::from_secs(30));
     let p = plant.wait(Duration::from_secs(30));
     assert_eq!(c.status.code(), Some(4), "{}", describe(c.status, &c));
     let err = String::from_utf8_lossy(&c.stderr);
     assert!(
-        err.contains("protocol version mismatch: this build speaks 1, peer sent 2"),
+        err.contains("protocol version mismatch: this build speaks 2, peer sent 1"),
         "{err}"
     );
     assert!(
@@ -191,7 +196,7 @@ fn protocol_version_mismatch_is_refused_by_the_plant() {
     assert!(!p.status.success(), "{}", describe(p.status, &p));
     let err = String::from_utf8_lossy(&p.stderr);
     assert!(
-        err.contains("protocol version mismatch: this build speaks 1, peer sent 7"),
+        err.contains("protocol version mismatch: this build speaks 2, peer sent 7"),
         "{err}"
     );
     // The plant never applied a command it could not read.
@@ -276,15 +281,49 @@ fn a_bad_scenario_file_is_refused_naming_the_field() {
 }
 
 #[test]
-fn a_three_finger_scenario_is_refused_by_the_two_finger_processes_naming_the_contacts() {
-    // scenarios/tripod.toml is a valid scenario (grasp-design designs its gain), but rt-loop and
-    // plant-sim run two fingers: each refuses it in one line instead of using two contacts.
+fn a_plant_with_another_number_of_contacts_is_refused_by_the_controller_naming_both() {
+    // rt-loop runs the three-finger tripod, plant-sim the two-finger paper scenario: rt-loop
+    // refuses the plant's first sample as it refuses another protocol version (exit 4), and
+    // never sends a command.
+    let id = grasp_ipc::unique_run_id();
     let tripod = root().join("scenarios/tripod.toml");
-    let err = refused_start(&[tripod.as_os_str()]);
+    let mut ctl = Command::new(bin("rt-loop"));
+    ctl.arg(&tripod).args([
+        "--run-id", &id, "--wait", "event", "--fifo", "0", "--mode", "lockstep",
+    ]);
+    let ctl = Guard::spawn("rt-loop", ctl);
+    let mut plant = Command::new(bin("plant-sim"));
+    plant.arg(paper()).args([
+        "--run-id", &id, "--wait", "event", "--fifo", "0", "--mode", "lockstep",
+    ]);
+    let plant = Guard::spawn("plant-sim", plant);
+    let c = ctl.wait(Duration::from_secs(30));
+    let p = plant.wait(Duration::from_secs(30));
+    assert_eq!(c.status.code(), Some(4), "{}", describe(c.status, &c));
+    let err = String::from_utf8_lossy(&c.stderr);
     assert!(
-        err.contains("contacts: scenario 'tripod' has 3 contacts, this program runs 2 fingers"),
+        err.contains(
+            "refusing the plant's samples: finger count mismatch: this side's scenario has 3 \
+             contacts, peer sent n_contacts = 2"
+        ),
         "{err}"
     );
+    assert!(
+        !p.status.success(),
+        "the plant must not carry on without its controller"
+    );
+    assert!(
+        services_named(&id).is_empty(),
+        "stale services: {:?}",
+        services_named(&id)
+    );
+}
+
+#[test]
+fn a_three_finger_scenario_is_refused_by_the_two_finger_plant_naming_the_contacts() {
+    // scenarios/tripod.toml is a valid scenario (grasp-design designs its gain), but plant-sim
+    // simulates two contacts: it refuses it in one line instead of using two of them.
+    let tripod = root().join("scenarios/tripod.toml");
     let mut cmd = Command::new(bin("plant-sim"));
     cmd.arg(&tripod).args(["--run-id", "never-started"]);
     let o = Guard::spawn("plant-sim", cmd).wait(Duration::from_secs(20));

@@ -396,7 +396,7 @@ fn rt_loop_refuses_bad_samples_by_reason_and_never_answers_twice() {
     link.wait_for_peer(Duration::from_secs(30)).unwrap();
     let w = Duration::from_millis(300);
     let t = |i: u64| 1_000_000 + i * 1_000_000;
-    let sample = |i: u64, state| SensorSample::new(i, t(i), state, 0);
+    let sample = |i: u64, state| SensorSample::new(i, t(i), state, 0, 2);
 
     let one = |got: Vec<CommandSample>, seq: u64, hold: bool| -> CommandSample {
         assert_eq!(got.len(), 1, "sample {seq}: {got:?}");
@@ -441,7 +441,7 @@ fn rt_loop_refuses_bad_samples_by_reason_and_never_answers_twice() {
         11,
         false,
     );
-    link.send(SensorSample::new(12, t(12), near_target(12), END_OF_RUN))
+    link.send(SensorSample::new(12, t(12), near_target(12), END_OF_RUN, 2))
         .unwrap();
     rt.wait_ok(LIMIT);
     let r = rt_report(&report);
@@ -473,7 +473,7 @@ fn rt_loop_watchdog_publishes_the_hold_on_its_own_clock_and_resumes() {
     let mut rt = Proc::start(&dir, "rt", "rt-loop", &rt_args(&paper(), &id, &report, &[]));
     let mut link = PlantLink::open(&id, WaitMode::Event).unwrap();
     link.wait_for_peer(Duration::from_secs(30)).unwrap();
-    link.send(SensorSample::new(0, 1, near_target(0), 0))
+    link.send(SensorSample::new(0, 1, near_target(0), 0, 2))
         .unwrap();
     // The answer, then nothing from us: safe-hold heartbeats, one a period.
     let got = collect(&mut link, Duration::from_millis(60));
@@ -491,14 +491,14 @@ fn rt_loop_watchdog_publishes_the_hold_on_its_own_clock_and_resumes() {
     // Fresh sample: control again at once.
     let c = exchange(
         &mut link,
-        SensorSample::new(1, 2, near_target(1), 0),
+        SensorSample::new(1, 2, near_target(1), 0, 2),
         Duration::from_millis(5),
     );
     assert!(
         c.iter().any(|c| c.seq == 1 && c.flags == 0),
         "no control answer: {c:?}"
     );
-    link.send(SensorSample::new(2, 3, near_target(2), END_OF_RUN))
+    link.send(SensorSample::new(2, 3, near_target(2), END_OF_RUN, 2))
         .unwrap();
     rt.wait_ok(LIMIT);
     let r = rt_report(&report);

@@ -211,7 +211,7 @@ fn a_peer_with_another_protocol_version_is_refused_across_the_tunnel() {
     ]);
     let log = String::from_utf8_lossy(&read(&out.join("rt-loop.log"))).into_owned();
     assert!(
-        log.contains("protocol version mismatch: this build speaks 1, peer sent 2"),
+        log.contains("protocol version mismatch: this build speaks 2, peer sent 1"),
         "{log}"
     );
 }

@@ -420,7 +420,7 @@ fn grasp_loop(case: &Case, plan: &Plan) -> Result<Value, BenchError> {
     link.wait_for_peer(Duration::from_secs(30))
         .map_err(|e| BenchError::child(&guard.name, format!("{e}: {}", guard.stderr_tail())))?;
     let h = measure(&case.label(), plan, |seq, state| {
-        link.send(SensorSample::new(seq, 0, *state, 0))
+        link.send(SensorSample::new(seq, 0, *state, 0, 2))
             .map_err(|e| BenchError::Transport(format!("send: {e}")))?;
         loop {
             match link.recv_timeout(ANSWER_TIMEOUT) {
@@ -435,7 +435,7 @@ fn grasp_loop(case: &Case, plan: &Plan) -> Result<Value, BenchError> {
             }
         }
     })?;
-    let end = SensorSample::new(u64::MAX, 0, [0.0; 6], END_OF_RUN);
+    let end = SensorSample::new(u64::MAX, 0, [0.0; 6], END_OF_RUN, 2);
     link.send(end)
         .map_err(|e| BenchError::Transport(format!("sending end of run: {e}")))?;
     guard.finish(Duration::from_secs(10))?;
@@ -657,7 +657,7 @@ fn iox_raw(case: &Case, plan: &Plan, exe: &Path) -> Result<Value, BenchError> {
     let ready = read_ready(&mut guard)?;
     end.connect(Duration::from_secs(10))?;
     let h = measure(&case.label(), plan, |seq, state| {
-        end.send(SensorSample::new(seq, 0, *state, 0), notify)?;
+        end.send(SensorSample::new(seq, 0, *state, 0, 2), notify)?;
         loop {
             match end.recv(ANSWER_TIMEOUT)? {
                 Some(c) if c.seq == seq => return Ok(()),
@@ -670,7 +670,10 @@ fn iox_raw(case: &Case, plan: &Plan, exe: &Path) -> Result<Value, BenchError> {
             }
         }
     })?;
-    end.send(SensorSample::new(u64::MAX, 0, [0.0; 6], END_OF_RUN), notify)?;
+    end.send(
+        SensorSample::new(u64::MAX, 0, [0.0; 6], END_OF_RUN, 2),
+        notify,
+    )?;
     guard.finish(Duration::from_secs(10))?;
     Ok(
         json!({"round_trip": summary(&h), "peer_rt": ready.get("rt").cloned().unwrap_or(Value::Null)}),
@@ -697,7 +700,7 @@ fn iox_child(args: &Args, grant: &RtGrant) -> Result<(), BenchError> {
         if s.is_end_of_run() {
             return Ok(());
         }
-        end.send(CommandSample::new(s.seq), notify)?;
+        end.send(CommandSample::new(s.seq, 2), notify)?;
     }
 }
 
@@ -806,7 +809,7 @@ fn socket_case(case: &Case, plan: &Plan, exe: &Path) -> Result<Value, BenchError
     let mut out = [0u8; SENSOR_BYTES];
     let mut inb = [0u8; COMMAND_BYTES + 16];
     let h = measure(&label, plan, |seq, state| {
-        encode_sensor(&SensorSample::new(seq, 0, *state, 0), &mut out);
+        encode_sensor(&SensorSample::new(seq, 0, *state, 0, 2), &mut out);
         sock.send(&out)
             .map_err(|e| BenchError::Transport(format!("send: {e}")))?;
         loop {
@@ -823,7 +826,7 @@ fn socket_case(case: &Case, plan: &Plan, exe: &Path) -> Result<Value, BenchError
         }
     })?;
     encode_sensor(
-        &SensorSample::new(u64::MAX, 0, [0.0; 6], END_OF_RUN),
+        &SensorSample::new(u64::MAX, 0, [0.0; 6], END_OF_RUN, 2),
         &mut out,
     );
     let _ = sock.send(&out);
@@ -880,7 +883,7 @@ fn socket_child(args: &Args, grant: &RtGrant, kind: ChildKind) -> Result<(), Ben
         }
         let cmd = match ctrl.step(&s.state) {
             Ok(o) => CommandSample::from_output(s.seq, &o),
-            Err(_) => CommandSample::new(s.seq),
+            Err(_) => CommandSample::new(s.seq, 2),
         };
         encode_command(&cmd, &mut out);
         sock.send(&out)

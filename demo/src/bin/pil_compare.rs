@@ -79,13 +79,14 @@ fn run(a: &Args) -> Result<(), String> {
         m.max_friction_angle_deg,
         (h.max_friction_angle_deg - m.max_friction_angle_deg).abs()
     );
-    println!(
-        "| final angles | {:.4} / {:.4} deg | {:.4} / {:.4} deg | |",
-        h.final_friction_angles_deg[0],
-        h.final_friction_angles_deg[1],
-        m.final_friction_angles_deg[0],
-        m.final_friction_angles_deg[1]
-    );
+    let angles = |f: &RunFigures| {
+        f.final_friction_angles_deg
+            .iter()
+            .map(|a| format!("{a:.4}"))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    println!("| final angles | {} deg | {} deg | |", angles(h), angles(m));
     println!(
         "| k final (min) | {:.4} ({:.4}) N | {:.4} ({:.4}) N | {:.1e} N |",
         h.k_n.r#final,
