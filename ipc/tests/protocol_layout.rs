@@ -20,7 +20,8 @@ use std::path::{Path, PathBuf};
 
 use grasp_ipc::link::{
     EVENT_ID_MAX, MAX_NODES, MAX_READERS, MAX_RUN_ID_LEN, MAX_WRITERS, PEER_DEAD_EVENT,
-    PEER_LEFT_EVENT, SAMPLE_EVENT, SUBSCRIBER_MAX_BORROWED_SAMPLES,
+    PEER_LEFT_EVENT, SAMPLE_EVENT, SUBSCRIBER_MAX_BORROWED_SAMPLES, TOPOLOGY_ENV, TUNNEL_LINGER,
+    TUNNEL_MAX_NODES, TUNNEL_MAX_READERS, TUNNEL_MAX_WRITERS,
 };
 use grasp_ipc::messages::{COMMAND_TYPE_NAME, SENSOR_TYPE_NAME};
 use grasp_ipc::{
@@ -300,7 +301,34 @@ fn constants() -> Value {
         "peer_left_event": event_id(PEER_LEFT_EVENT),
         "peer_dead_event": event_id(PEER_DEAD_EVENT),
         "event_id_max_value": EVENT_ID_MAX,
+        "min_fingers": MIN_FINGERS,
+        "max_fingers": MAX_FINGERS,
+        // Topology::Tunnel (GRASP_IPC_TOPOLOGY=tunnel): the limits of every service.
+        "topology_env": TOPOLOGY_ENV,
+        "tunnel_max_writers": TUNNEL_MAX_WRITERS,
+        "tunnel_max_readers": TUNNEL_MAX_READERS,
+        "tunnel_max_nodes": TUNNEL_MAX_NODES,
+        "tunnel_linger_ms": TUNNEL_LINGER.as_millis() as u64,
     })
+}
+
+/// The contact flag bits: `contact{i}_touching`, `contact{i}_slipping` for contacts 1 to 6,
+/// the shifts, and the end of run.
+fn contact_flags() -> Value {
+    let mut m = serde_json::Map::new();
+    for i in 0..MAX_FINGERS {
+        m.insert(format!("contact{}_touching", i + 1), json!(touching_bit(i)));
+        m.insert(format!("contact{}_slipping", i + 1), json!(slipping_bit(i)));
+    }
+    // The constants of the first two, by their own names.
+    assert_eq!(m["contact1_touching"], json!(CONTACT1_TOUCHING));
+    assert_eq!(m["contact2_touching"], json!(CONTACT2_TOUCHING));
+    assert_eq!(m["contact1_slipping"], json!(CONTACT1_SLIPPING));
+    assert_eq!(m["contact2_slipping"], json!(CONTACT2_SLIPPING));
+    m.insert("touching_shift".into(), json!(TOUCHING_SHIFT));
+    m.insert("slipping_shift".into(), json!(SLIPPING_SHIFT));
+    m.insert("end_of_run".into(), json!(END_OF_RUN));
+    Value::Object(m)
 }
 
 fn layout() -> Value {
@@ -316,18 +344,7 @@ fn layout() -> Value {
         "version_override_env": VERSION_OVERRIDE_ENV,
         "run_id": {"max_len": MAX_RUN_ID_LEN, "charset": "A-Za-z0-9_.-"},
         "node_names": {"plant": "grasp-plant-{run_id}", "controller": "grasp-controller-{run_id}"},
-        "fingers": {"min": MIN_FINGERS, "max": MAX_FINGERS},
-        "contact_flags": {
-            "contact1_touching": CONTACT1_TOUCHING,
-            "contact2_touching": CONTACT2_TOUCHING,
-            "contact1_slipping": CONTACT1_SLIPPING,
-            "contact2_slipping": CONTACT2_SLIPPING,
-            "touching_shift": TOUCHING_SHIFT,
-            "slipping_shift": SLIPPING_SHIFT,
-            "touching": (0..MAX_FINGERS).map(touching_bit).collect::<Vec<_>>(),
-            "slipping": (0..MAX_FINGERS).map(slipping_bit).collect::<Vec<_>>(),
-            "end_of_run": END_OF_RUN,
-        },
+        "contact_flags": contact_flags(),
         "command_flags": {"safe_hold": SAFE_HOLD_FLAG},
         "types": {
             "grasp_ipc::Header": header_type(),
