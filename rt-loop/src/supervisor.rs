@@ -978,6 +978,57 @@ mod tests {
     }
 
     #[test]
+    fn a_three_finger_hold_keeps_the_internal_forces_and_turns_them_with_the_part() {
+        use grasp_core::gains::TRIPOD;
+        let ctrl = Controller::new(&TRIPOD).unwrap();
+        let mut c = cfg();
+        c.limits.target = TRIPOD.target;
+        c.mu = TRIPOD.mu;
+        let mut sut = Supervisor::new(&ctrl, c);
+        let mut x = TRIPOD.target;
+        x[2] -= 0.005;
+        let (cmd, outcome) = match sut.on_sample(&sample(0, x), 0) {
+            Action::Control(c, o) => (c, o),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(outcome.status, GripStatus::Held);
+        assert_eq!(cmd.n_fingers, 3);
+        // At the same angle the hold is the last (held) command.
+        let h = sut.hold_command(7);
+        assert_eq!((h.seq, h.n_fingers, h.flags), (7, 3, SAFE_HOLD_FLAG));
+        assert_eq!(h.equilibrating(), cmd.equilibrating());
+        assert_eq!(h.k_n, cmd.k_n);
+        for (a, b) in h.forces().iter().zip(cmd.forces()) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        for (a, b) in h.theta_rad[..3].iter().zip(&cmd.theta_rad[..3]) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+        assert_eq!(h.grip_status, GripStatus::Held as u8);
+        assert!(h.forces_n[6..].iter().all(|f| *f == 0.0));
+        // The part turned by 0.1 rad: each internal force P - Fe turns with it, its size kept;
+        // the equilibrating part stays frozen in the base frame.
+        sut.hold.phi += 0.1;
+        let turned = sut.hold_command(8);
+        assert_eq!(turned.equilibrating(), cmd.equilibrating());
+        let (sin, cos) = 0.1f64.sin_cos();
+        for i in 0..3 {
+            let q = [
+                cmd.forces_n[2 * i] - cmd.equilibrating_n[2 * i],
+                cmd.forces_n[2 * i + 1] - cmd.equilibrating_n[2 * i + 1],
+            ];
+            let want = [cos * q[0] - sin * q[1], sin * q[0] + cos * q[1]];
+            let got = [
+                turned.forces_n[2 * i] - turned.equilibrating_n[2 * i],
+                turned.forces_n[2 * i + 1] - turned.equilibrating_n[2 * i + 1],
+            ];
+            for (a, b) in got.iter().zip(want) {
+                assert!((a - b).abs() < 1e-12, "finger {}: {got:?} vs {want:?}", i + 1);
+            }
+        }
+    }
+
+    #[test]
     fn before_any_command_the_hold_is_zero_force() {
         let ctrl = Controller::new(&PAPER).unwrap();
         let mut sut = Supervisor::new(&ctrl, cfg());
