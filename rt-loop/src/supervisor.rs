@@ -1023,7 +1023,11 @@ mod tests {
                 turned.forces_n[2 * i + 1] - turned.equilibrating_n[2 * i + 1],
             ];
             for (a, b) in got.iter().zip(want) {
-                assert!((a - b).abs() < 1e-12, "finger {}: {got:?} vs {want:?}", i + 1);
+                assert!(
+                    (a - b).abs() < 1e-12,
+                    "finger {}: {got:?} vs {want:?}",
+                    i + 1
+                );
             }
         }
     }
