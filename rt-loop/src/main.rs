@@ -21,6 +21,9 @@ use rt_loop::supervisor::SupervisorConfig;
 /// command: U = U_ff - K (X - X_target), its equilibrating part, and the internal force of the
 /// grip policy. Ends when the plant ends the run, or on SIGINT/SIGTERM, and writes a report.
 ///
+/// Fingers: as many as the scenario has contacts (2 to 6). A plant whose samples name another
+/// number of contacts is refused, as one of another protocol version is (exit 4).
+///
 /// Bad input: samples that are non-finite, out of the scenario's [watchdog] ranges or frozen are
 /// refused (counted by reason) and answered with the safe hold; duplicates and reordered samples
 /// are not answered; gaps are counted. The sensor watchdog declares the sensor stale after
