@@ -22,8 +22,9 @@
 //! Contact is re-established as soon as the command pushes again (`f_n > 0`): the finger is
 //! assumed to follow the surface.
 
-/// What happened at one contact for one evaluation of the contact model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// What happened at one contact for one evaluation of the contact model (the default, all
+/// false, is an unused contact's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ContactFlags {
     /// The finger pushes (`f_n > 0`): the contact holds. `false` means the command pulled (or
     /// was not finite) and no force was transmitted.

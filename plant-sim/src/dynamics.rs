@@ -1,5 +1,6 @@
-//! Rigid-body dynamics of the planar object in its environment springs, driven by two fingertip
-//! forces through Coulomb contacts, integrated with RK4 under a zero-order hold.
+//! Rigid-body dynamics of the planar object in its environment springs, driven by k = 2 to
+//! [`MAX_FINGERS`] fingertip forces through Coulomb contacts, integrated with RK4 under a
+//! zero-order hold.
 //!
 //! Model (eq 1-2 and 19 of the paper, with the sign of the environment spring as in
 //! `NOTES.md` note 1, `M X'' + Ks (X - Xr) = G f_c`):
@@ -10,7 +11,7 @@
 //! I phi'' = tau - kphi (phi - phir)
 //! ```
 //!
-//! `F` is the sum of the two applied fingertip forces `f_i` (base frame) and
+//! `F` is the sum of the k applied fingertip forces `f_i` (base frame) and
 //! `tau = sum_i (p_ix f_iy - p_iy f_ix)` their moment about the centre of gravity, with the contact
 //! points rotated with the object, `p_i = R(phi) r_i` (`NOTES.md` note 2 for the sign). The
 //! inward normals rotate with the object too, `n_i(phi) = R(phi) n_i`, and every commanded force
@@ -19,9 +20,50 @@
 //!
 //! The state is `X = [x, vx, y, vy, phi, omega]` (base frame, object CG), in m, m/s, rad, rad/s.
 //! A negative stiffness is accepted (a scenario may reproduce the paper's printed `+K/m`).
+//!
+//! The contacts live in fixed arrays of [`MAX_FINGERS`] entries with their number
+//! ([`PlantParams::n_contacts`]): nothing is allocated per step, and the entries from
+//! `n_contacts` on are unused (zero). Forces are flat arrays of [`FORCE_LEN`] components,
+//! `[f1x, f1y, f2x, f2y, ..., f6x, f6y]`, as on the wire. The sums over the contacts run in
+//! contact order from `-0.0` (the exact identity of floating-point addition), so that two
+//! contacts give bit for bit the results of the two-contact formulas
+//! `fx = f1x + f2x`, `tau = p1x f1y - p1y f1x + p2x f2y - p2y f2x`.
 
 use crate::contact::{apply_contact, ContactFlags};
 use core::fmt;
+
+pub use grasp_core::forces::MAX_FINGERS;
+
+/// Fewest contacts of a grasp.
+pub const MIN_FINGERS: usize = 2;
+
+/// Number of fingertip force components: `[f1x, f1y, ..., f6x, f6y]`.
+pub const FORCE_LEN: usize = 2 * MAX_FINGERS;
+
+/// Fingertip forces `[f1x, f1y, ..., f6x, f6y]`, base frame, N; the components of the unused
+/// contacts are zero.
+pub type Forces = [f64; FORCE_LEN];
+
+/// A per-contact value for every possible contact (entries from the contact count on unused).
+pub type PerContact<T> = [T; MAX_FINGERS];
+
+/// Pads the `K` given contact vectors to [`MAX_FINGERS`] entries with zeros (the unused ones).
+#[must_use]
+pub const fn padded<const K: usize>(v: [[f64; 2]; K]) -> PerContact<[f64; 2]> {
+    const {
+        assert!(
+            K >= MIN_FINGERS && K <= MAX_FINGERS,
+            "2 to MAX_FINGERS contacts"
+        )
+    };
+    let mut out = [[0.0; 2]; MAX_FINGERS];
+    let mut i = 0;
+    while i < K {
+        out[i] = v[i];
+        i += 1;
+    }
+    out
+}
 
 /// Number of state components.
 pub const STATE_LEN: usize = 6;
@@ -57,10 +99,13 @@ pub struct PlantParams {
     pub stiffness: [f64; 3],
     /// Rest pose of the environment springs `[xr (m), yr (m), phir (rad)]`, base frame.
     pub rest_pose: [f64; 3],
-    /// Contact points `r_i` relative to the CG, object frame, m.
-    pub contacts_m: [[f64; 2]; 2],
-    /// Inward unit surface normals `n_i` at the contacts, object frame.
-    pub normals: [[f64; 2]; 2],
+    /// Number of contacts k, [`MIN_FINGERS`] to [`MAX_FINGERS`].
+    pub n_contacts: usize,
+    /// Contact points `r_i` relative to the CG, object frame, m; zero from `n_contacts` on.
+    pub contacts_m: PerContact<[f64; 2]>,
+    /// Inward unit surface normals `n_i` at the contacts, object frame; zero from
+    /// `n_contacts` on.
+    pub normals: PerContact<[f64; 2]>,
     /// Coulomb friction coefficient (`>= 0`).
     pub mu: f64,
     /// Optional limit on the magnitude of each fingertip force, N (`> 0`); `None`: unlimited.
@@ -89,14 +134,21 @@ pub enum PlantError {
         /// The offending value.
         value: f64,
     },
+    /// The number of contacts is not within [`MIN_FINGERS`] to [`MAX_FINGERS`].
+    InvalidContactCount(usize),
     /// A contact point has a non-finite coordinate.
     InvalidContact {
-        /// Contact index (0 or 1).
+        /// Contact index (0 to `n_contacts - 1`).
+        contact: usize,
+    },
+    /// An unused contact entry (index `n_contacts` or more) has a non-zero point or normal.
+    UnusedContactNotZero {
+        /// Contact index (`n_contacts` to `MAX_FINGERS - 1`).
         contact: usize,
     },
     /// A contact normal is not finite or its norm is not 1 within [`NORMAL_TOLERANCE`].
     InvalidNormal {
-        /// Contact index (0 or 1).
+        /// Contact index (0 to `n_contacts - 1`).
         contact: usize,
         /// Norm of the given normal.
         norm: f64,
@@ -127,9 +179,18 @@ impl fmt::Display for PlantError {
             Self::InvalidRestPose { index, value } => {
                 write!(f, "rest pose component {index} must be finite, got {value}")
             }
+            Self::InvalidContactCount(n) => write!(
+                f,
+                "number of contacts must be {MIN_FINGERS} to {MAX_FINGERS}, got {n}"
+            ),
             Self::InvalidContact { contact } => {
                 write!(f, "contact point {contact} has a non-finite coordinate")
             }
+            Self::UnusedContactNotZero { contact } => write!(
+                f,
+                "contact {contact} is unused (beyond the number of contacts) but its point or \
+                 normal is not zero"
+            ),
             Self::InvalidNormal { contact, norm } => write!(
                 f,
                 "normal {contact} must be a unit vector (|n| - 1 within {NORMAL_TOLERANCE}), \
@@ -172,15 +233,25 @@ impl PlantParams {
                 return Err(PlantError::InvalidRestPose { index, value });
             }
         }
-        for (contact, r) in self.contacts_m.iter().enumerate() {
+        let k = self.n_contacts;
+        if !(MIN_FINGERS..=MAX_FINGERS).contains(&k) {
+            return Err(PlantError::InvalidContactCount(k));
+        }
+        for (contact, r) in self.contacts_m.iter().enumerate().take(k) {
             if !(r[0].is_finite() && r[1].is_finite()) {
                 return Err(PlantError::InvalidContact { contact });
             }
         }
-        for (contact, n) in self.normals.iter().enumerate() {
+        for (contact, n) in self.normals.iter().enumerate().take(k) {
             let norm = n[0].hypot(n[1]);
             if !(norm.is_finite() && (norm - 1.0).abs() <= NORMAL_TOLERANCE) {
                 return Err(PlantError::InvalidNormal { contact, norm });
+            }
+        }
+        let unused = self.contacts_m.iter().zip(self.normals.iter()).enumerate();
+        for (contact, (r, n)) in unused.skip(k) {
+            if *r != [0.0; 2] || *n != [0.0; 2] {
+                return Err(PlantError::UnusedContactNotZero { contact });
             }
         }
         if !(self.mu.is_finite() && self.mu >= 0.0) {
@@ -211,35 +282,50 @@ pub fn rotate(v: [f64; 2], phi: f64) -> [f64; 2] {
     [c * v[0] - s * v[1], s * v[0] + c * v[1]]
 }
 
-/// Contact points relative to the CG in the base frame at object angle `phi`: `p_i = R(phi) r_i`.
-#[must_use]
-pub fn contact_points_base(params: &PlantParams, phi: f64) -> [[f64; 2]; 2] {
-    [
-        rotate(params.contacts_m[0], phi),
-        rotate(params.contacts_m[1], phi),
-    ]
+/// The first `k` vectors rotated by `phi`, the others left zero.
+fn rotated(v: &PerContact<[f64; 2]>, k: usize, phi: f64) -> PerContact<[f64; 2]> {
+    let mut out = [[0.0; 2]; MAX_FINGERS];
+    for (o, r) in out.iter_mut().zip(v.iter()).take(k) {
+        *o = rotate(*r, phi);
+    }
+    out
 }
 
-/// Inward contact normals in the base frame at object angle `phi`: `n_i(phi) = R(phi) n_i`.
+/// Contact points relative to the CG in the base frame at object angle `phi`: `p_i = R(phi) r_i`
+/// (the unused entries zero).
 #[must_use]
-pub fn normals_base(params: &PlantParams, phi: f64) -> [[f64; 2]; 2] {
-    [
-        rotate(params.normals[0], phi),
-        rotate(params.normals[1], phi),
-    ]
+pub fn contact_points_base(params: &PlantParams, phi: f64) -> PerContact<[f64; 2]> {
+    rotated(&params.contacts_m, params.n_contacts, phi)
+}
+
+/// Inward contact normals in the base frame at object angle `phi`: `n_i(phi) = R(phi) n_i`
+/// (the unused entries zero).
+#[must_use]
+pub fn normals_base(params: &PlantParams, phi: f64) -> PerContact<[f64; 2]> {
+    rotated(&params.normals, params.n_contacts, phi)
 }
 
 /// Time derivative of the state for forces that act as given (no contact model):
-/// `applied_n = [f1x, f1y, f2x, f2y]`, base frame, N, at the rotated contact points.
+/// `applied_n = [f1x, f1y, ..., f6x, f6y]`, base frame, N, at the rotated contact points (the
+/// components of the unused contacts are ignored).
 #[must_use]
-pub fn rigid_body_derivative(params: &PlantParams, state: &State, applied_n: &[f64; 4]) -> State {
+pub fn rigid_body_derivative(params: &PlantParams, state: &State, applied_n: &Forces) -> State {
     let [kx, ky, kphi] = params.stiffness;
     let [xr, yr, phir] = params.rest_pose;
     let p = contact_points_base(params, state[IPHI]);
-    let fx = applied_n[0] + applied_n[2];
-    let fy = applied_n[1] + applied_n[3];
-    let tau = p[0][0] * applied_n[1] - p[0][1] * applied_n[0] + p[1][0] * applied_n[3]
-        - p[1][1] * applied_n[2];
+    // From -0.0, the exact identity of addition: two contacts sum as f1x + f2x, and the moment
+    // as ((p1x f1y - p1y f1x) + p2x f2y) - p2y f2x, bit for bit.
+    let (mut fx, mut fy, mut tau) = (-0.0, -0.0, -0.0);
+    for (f, pi) in applied_n
+        .chunks_exact(2)
+        .zip(p.iter())
+        .take(params.n_contacts)
+    {
+        let [f_x, f_y] = [f[0], f[1]];
+        fx += f_x;
+        fy += f_y;
+        tau = tau + pi[0] * f_y - pi[1] * f_x;
+    }
     [
         state[IVX],
         (fx - kx * (state[IX] - xr)) / params.mass_kg,
@@ -256,34 +342,39 @@ pub fn rigid_body_derivative(params: &PlantParams, state: &State, applied_n: &[f
 pub struct Evaluation {
     /// Time derivative of the state.
     pub derivative: State,
-    /// Forces that act on the object `[f1x, f1y, f2x, f2y]`, base frame, N.
-    pub applied_n: [f64; 4],
-    /// Contact flags of both contacts.
-    pub flags: [ContactFlags; 2],
+    /// Forces that act on the object `[f1x, f1y, ..., f6x, f6y]`, base frame, N (zero for the
+    /// unused contacts).
+    pub applied_n: Forces,
+    /// Contact flags of every contact (all false for the unused ones).
+    pub flags: PerContact<ContactFlags>,
 }
 
 /// Applies the contact model (normals at the state's angle) to `command_n` and returns the
 /// state derivative with the transmitted forces.
 #[must_use]
-pub fn evaluate(params: &PlantParams, state: &State, command_n: &[f64; 4]) -> Evaluation {
+pub fn evaluate(params: &PlantParams, state: &State, command_n: &Forces) -> Evaluation {
     let normals = normals_base(params, state[IPHI]);
-    let c1 = apply_contact(
-        [command_n[0], command_n[1]],
-        normals[0],
-        params.mu,
-        params.actuator_limit_n,
-    );
-    let c2 = apply_contact(
-        [command_n[2], command_n[3]],
-        normals[1],
-        params.mu,
-        params.actuator_limit_n,
-    );
-    let applied_n = [c1.force_n[0], c1.force_n[1], c2.force_n[0], c2.force_n[1]];
+    let mut applied_n = [0.0; FORCE_LEN];
+    let mut flags = [ContactFlags::default(); MAX_FINGERS];
+    let contacts = applied_n
+        .chunks_exact_mut(2)
+        .zip(command_n.chunks_exact(2))
+        .zip(normals.iter().zip(flags.iter_mut()))
+        .take(params.n_contacts);
+    for ((applied, command), (normal, flag)) in contacts {
+        let c = apply_contact(
+            [command[0], command[1]],
+            *normal,
+            params.mu,
+            params.actuator_limit_n,
+        );
+        applied.copy_from_slice(&c.force_n);
+        *flag = c.flags;
+    }
     Evaluation {
         derivative: rigid_body_derivative(params, state, &applied_n),
         applied_n,
-        flags: [c1.flags, c2.flags],
+        flags,
     }
 }
 
@@ -301,34 +392,35 @@ pub fn energy_j(params: &PlantParams, state: &State) -> f64 {
         + 0.5 * (kx * dx * dx + ky * dy * dy + kphi * dphi * dphi)
 }
 
-/// Cumulative event counters, per contact (index 0: finger 1, index 1: finger 2).
+/// Cumulative event counters, per contact (index 0: finger 1, ..., index 5: finger 6; the
+/// unused contacts stay at zero).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct EventCounters {
     /// Number of periods in which the contact slipped at some sub-step.
-    pub slip_events: [u64; 2],
+    pub slip_events: PerContact<u64>,
     /// Number of transitions from touching to lost.
-    pub contact_losses: [u64; 2],
+    pub contact_losses: PerContact<u64>,
     /// Number of periods in which the fingertip force saturated at some sub-step.
-    pub saturations: [u64; 2],
+    pub saturations: PerContact<u64>,
 }
 
 impl EventCounters {
-    /// Slip events of both contacts together.
+    /// Slip events of every contact together.
     #[must_use]
     pub fn total_slip_events(&self) -> u64 {
-        self.slip_events[0] + self.slip_events[1]
+        self.slip_events.iter().sum()
     }
 
-    /// Contact losses of both contacts together.
+    /// Contact losses of every contact together.
     #[must_use]
     pub fn total_contact_losses(&self) -> u64 {
-        self.contact_losses[0] + self.contact_losses[1]
+        self.contact_losses.iter().sum()
     }
 
-    /// Saturations of both contacts together.
+    /// Saturations of every contact together.
     #[must_use]
     pub fn total_saturations(&self) -> u64 {
-        self.saturations[0] + self.saturations[1]
+        self.saturations.iter().sum()
     }
 }
 
@@ -338,16 +430,17 @@ impl EventCounters {
 /// flags and event counts are taken from the evaluation at the start of each sub-step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepReport {
-    /// Forces that acted on the object `[f1x, f1y, f2x, f2y]`, base frame, N: the mean over the
-    /// period with the RK4 stage weights (the impulse of the period divided by its length). For
-    /// a zero period: the forces at the current state.
-    pub applied_n: [f64; 4],
-    /// `true` if the contact was touching at every sub-step of the period.
-    pub touching: [bool; 2],
+    /// Forces that acted on the object `[f1x, f1y, ..., f6x, f6y]`, base frame, N: the mean
+    /// over the period with the RK4 stage weights (the impulse of the period divided by its
+    /// length). For a zero period: the forces at the current state. Zero for unused contacts.
+    pub applied_n: Forces,
+    /// `true` if the contact was touching at every sub-step of the period (false for the
+    /// unused contacts).
+    pub touching: PerContact<bool>,
     /// `true` if the contact slipped at some sub-step of the period.
-    pub slipping: [bool; 2],
+    pub slipping: PerContact<bool>,
     /// `true` if the fingertip force saturated at some sub-step of the period.
-    pub saturated: [bool; 2],
+    pub saturated: PerContact<bool>,
     /// Cumulative counters since the plant was created.
     pub counters: EventCounters,
     /// State at the end of the period.
@@ -362,12 +455,17 @@ pub struct Plant {
     params: PlantParams,
     state: State,
     time_s: f64,
-    touching: [bool; 2],
+    touching: PerContact<bool>,
     counters: EventCounters,
 }
 
+/// `true` for the first `k` contacts.
+fn first(k: usize) -> PerContact<bool> {
+    core::array::from_fn(|i| i < k)
+}
+
 impl Plant {
-    /// Creates a plant at state `x0`, time 0, both contacts touching (the object starts held).
+    /// Creates a plant at state `x0`, time 0, every contact touching (the object starts held).
     ///
     /// Normals within [`NORMAL_TOLERANCE`] of unit length are normalised.
     ///
@@ -378,7 +476,7 @@ impl Plant {
         params.validate()?;
         validate_state(&x0)?;
         let mut params = params;
-        for n in &mut params.normals {
+        for n in params.normals.iter_mut().take(params.n_contacts) {
             let norm = n[0].hypot(n[1]);
             *n = [n[0] / norm, n[1] / norm];
         }
@@ -386,7 +484,7 @@ impl Plant {
             params,
             state: x0,
             time_s: 0.0,
-            touching: [true, true],
+            touching: first(params.n_contacts),
             counters: EventCounters::default(),
         })
     }
@@ -409,9 +507,16 @@ impl Plant {
         self.time_s
     }
 
-    /// Contact status at the last evaluation (initially both touching).
+    /// Number of contacts.
     #[must_use]
-    pub fn touching(&self) -> [bool; 2] {
+    pub fn n_contacts(&self) -> usize {
+        self.params.n_contacts
+    }
+
+    /// Contact status at the last evaluation (initially every contact touching; the unused
+    /// ones false).
+    #[must_use]
+    pub fn touching(&self) -> PerContact<bool> {
         self.touching
     }
 
@@ -431,15 +536,15 @@ impl Plant {
         Ok(())
     }
 
-    /// Advances the plant by one control period with the command `[f1x, f1y, f2x, f2y]` (base
-    /// frame, N) held constant (zero-order hold), integrating with classic RK4 in `substeps`
+    /// Advances the plant by one control period with the command `[f1x, f1y, ..., f6x, f6y]`
+    /// (base frame, N; the components of the unused contacts are ignored) held constant (zero-order hold), integrating with classic RK4 in `substeps`
     /// equal sub-steps.
     ///
     /// `substeps == 0` is taken as 1. A period that is not finite and positive does not advance
     /// the state or the time; the contact model is still evaluated once at the current state and
     /// reported. A non-finite command component makes that finger transmit nothing (see
     /// [`crate::contact`]). Does not allocate.
-    pub fn step(&mut self, command: [f64; 4], period_s: f64, substeps: u32) -> StepReport {
+    pub fn step(&mut self, command: Forces, period_s: f64, substeps: u32) -> StepReport {
         let n = substeps.max(1);
         let advance = period_s.is_finite() && period_s > 0.0;
         let h = if advance {
@@ -448,15 +553,16 @@ impl Plant {
             0.0
         };
 
-        let mut mean = [0.0; 4];
-        let mut touching_all = [true; 2];
-        let mut slip_any = [false; 2];
-        let mut sat_any = [false; 2];
+        let k = self.params.n_contacts;
+        let mut mean = [0.0; FORCE_LEN];
+        let mut touching_all = first(k);
+        let mut slip_any = [false; MAX_FINGERS];
+        let mut sat_any = [false; MAX_FINGERS];
 
         for _ in 0..n {
             let s0 = self.state;
             let e1 = evaluate(&self.params, &s0, &command);
-            for i in 0..2 {
+            for i in 0..k {
                 let flags = e1.flags[i];
                 if self.touching[i] && !flags.touching {
                     self.counters.contact_losses[i] += 1;
@@ -495,7 +601,7 @@ impl Plant {
             }
         }
 
-        for i in 0..2 {
+        for i in 0..k {
             if slip_any[i] {
                 self.counters.slip_events[i] += 1;
             }

@@ -24,6 +24,7 @@
 
 use grasp_config::{FaultKind, FaultSpec, FaultWhen};
 
+use crate::dynamics::Forces;
 use crate::health::EventKind;
 use crate::sensor::Rng;
 
@@ -219,13 +220,13 @@ impl Injector {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Actuators {
     stuck: bool,
-    stuck_n: [f64; 4],
-    last_n: [f64; 4],
+    stuck_n: Forces,
+    last_n: Forces,
 }
 
 impl Actuators {
-    /// The force applied over this period, N, for the `commanded` one.
-    pub fn apply(&mut self, stuck: bool, commanded_n: [f64; 4]) -> [f64; 4] {
+    /// The force applied over this period, N, for the `commanded` one (every finger's).
+    pub fn apply(&mut self, stuck: bool, commanded_n: Forces) -> Forces {
         if stuck && !self.stuck {
             self.stuck_n = self.last_n;
         }
@@ -316,12 +317,13 @@ mod tests {
     #[test]
     fn stuck_actuators_keep_the_force_of_the_period_before_the_window() {
         let mut sut = Actuators::default();
-        assert_eq!(sut.apply(false, [1.0; 4]), [1.0; 4]);
-        assert_eq!(sut.apply(false, [2.0; 4]), [2.0; 4]);
-        assert_eq!(sut.apply(true, [3.0; 4]), [2.0; 4]);
-        assert_eq!(sut.apply(true, [0.0; 4]), [2.0; 4]);
-        assert_eq!(sut.apply(false, [4.0; 4]), [4.0; 4]);
+        let f = |v: f64| -> Forces { core::array::from_fn(|i| v + i as f64) };
+        assert_eq!(sut.apply(false, f(1.0)), f(1.0));
+        assert_eq!(sut.apply(false, f(2.0)), f(2.0));
+        assert_eq!(sut.apply(true, f(3.0)), f(2.0));
+        assert_eq!(sut.apply(true, f(0.0)), f(2.0));
+        assert_eq!(sut.apply(false, f(4.0)), f(4.0));
         // A second window keeps the force before it, not the one of the first.
-        assert_eq!(sut.apply(true, [5.0; 4]), [4.0; 4]);
+        assert_eq!(sut.apply(true, f(5.0)), f(4.0));
     }
 }

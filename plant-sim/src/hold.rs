@@ -42,6 +42,7 @@
 use grasp_config::{Scenario, TimeoutAction, TimingMode};
 use grasp_ipc::{CommandSample, DecodeError, SAFE_HOLD_FLAG};
 
+use crate::dynamics::{Forces, PerContact};
 use crate::health::{Event, EventKind, EventLog};
 
 /// Why a command was refused.
@@ -84,19 +85,20 @@ impl Refusal {
     }
 }
 
-/// The fields of a command the actuators apply and the trajectory keeps.
+/// The fields of a command the actuators apply and the trajectory keeps, for up to
+/// [`MAX_FINGERS`](crate::dynamics::MAX_FINGERS) fingers (the entries of the unused fingers zero).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CommandFields {
-    /// Total fingertip command, N.
-    pub forces_n: [f64; 4],
+    /// Total fingertip command `[f1x, f1y, ..., f6x, f6y]`, N.
+    pub forces_n: Forces,
     /// Without internal force, N.
-    pub equilibrating_n: [f64; 4],
+    pub equilibrating_n: Forces,
     /// Internal force, N.
     pub k_n: f64,
     /// Friction angles without internal force, rad.
-    pub theta_before_rad: [f64; 2],
+    pub theta_before_rad: PerContact<f64>,
     /// Friction angles of the command, rad.
-    pub theta_rad: [f64; 2],
+    pub theta_rad: PerContact<f64>,
     /// Grip status code.
     pub grip_status: u8,
     /// Source of k.
@@ -105,14 +107,23 @@ pub struct CommandFields {
     pub force_limited: u8,
 }
 
+/// `v` in the first entries of a zero array of `N`.
+fn widened<const M: usize, const N: usize>(v: [f64; M]) -> [f64; N] {
+    let mut out = [0.0; N];
+    for (o, x) in out.iter_mut().zip(v) {
+        *o = x;
+    }
+    out
+}
+
 impl From<&CommandSample> for CommandFields {
     fn from(c: &CommandSample) -> Self {
         Self {
-            forces_n: c.forces_n,
-            equilibrating_n: c.equilibrating_n,
+            forces_n: widened(c.forces_n),
+            equilibrating_n: widened(c.equilibrating_n),
             k_n: c.k_n,
-            theta_before_rad: c.theta_before_rad,
-            theta_rad: c.theta_rad,
+            theta_before_rad: widened(c.theta_before_rad),
+            theta_rad: widened(c.theta_rad),
             grip_status: c.grip_status,
             k_source: c.k_source,
             force_limited: c.force_limited,

@@ -6,6 +6,7 @@
 use grasp_records::{RecordError, TrajectoryRow, TrajectoryWriter};
 use hdrhistogram::{CreationError, Histogram};
 
+use crate::dynamics::{Forces, PerContact};
 use crate::hold::CommandFields;
 use crate::pacer::PeriodStart;
 
@@ -21,12 +22,14 @@ pub struct Row {
     pub state: [f64; 6],
     /// The command applied over the period (what the controller sent, or the held one).
     pub command: CommandFields,
+    /// Number of contacts (fingers) of the run.
+    pub n_contacts: usize,
     /// Forces that acted after the contact model, N.
-    pub applied_n: [f64; 4],
+    pub applied_n: Forces,
     /// Contact touching at the end of the period.
-    pub touching: [bool; 2],
+    pub touching: PerContact<bool>,
     /// Contact slipped during the period.
-    pub slipping: [bool; 2],
+    pub slipping: PerContact<bool>,
     /// The command for this period was late (real time) and the previous one was held.
     pub late: bool,
 }
@@ -36,13 +39,13 @@ impl Row {
     pub fn to_record(&self) -> TrajectoryRow {
         let [x_m, vx_m_s, y_m, vy_m_s, phi_rad, omega_rad_s] = self.state;
         let c = &self.command;
-        let [f1x_n, f1y_n, f2x_n, f2y_n] = c.forces_n;
-        let [fe1x_n, fe1y_n, fe2x_n, fe2y_n] = c.equilibrating_n;
-        let [theta1_before_deg, theta2_before_deg] = c.theta_before_rad.map(f64::to_degrees);
-        let [theta1_deg, theta2_deg] = c.theta_rad.map(f64::to_degrees);
-        let [touching1, touching2] = self.touching;
-        let [slipping1, slipping2] = self.slipping;
-        let [applied1x_n, applied1y_n, applied2x_n, applied2y_n] = self.applied_n;
+        let [f1x_n, f1y_n, f2x_n, f2y_n, ..] = c.forces_n;
+        let [fe1x_n, fe1y_n, fe2x_n, fe2y_n, ..] = c.equilibrating_n;
+        let [theta1_before_deg, theta2_before_deg, ..] = c.theta_before_rad.map(f64::to_degrees);
+        let [theta1_deg, theta2_deg, ..] = c.theta_rad.map(f64::to_degrees);
+        let [touching1, touching2, ..] = self.touching;
+        let [slipping1, slipping2, ..] = self.slipping;
+        let [applied1x_n, applied1y_n, applied2x_n, applied2y_n, ..] = self.applied_n;
         TrajectoryRow {
             t_s: self.t_s,
             x_m,
@@ -173,18 +176,23 @@ mod tests {
             t_s: 0.25,
             state: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
             command: CommandFields {
-                forces_n: [7.0, 8.0, 9.0, 10.0],
-                equilibrating_n: [11.0, 12.0, 13.0, 14.0],
+                forces_n: [7.0, 8.0, 9.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                equilibrating_n: [
+                    11.0, 12.0, 13.0, 14.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                ],
                 k_n: -15.0,
-                theta_before_rad: [core::f64::consts::FRAC_PI_2, f64::NAN],
-                theta_rad: [core::f64::consts::PI, 0.0],
+                theta_before_rad: [core::f64::consts::FRAC_PI_2, f64::NAN, 0.0, 0.0, 0.0, 0.0],
+                theta_rad: [core::f64::consts::PI, 0.0, 0.0, 0.0, 0.0, 0.0],
                 grip_status: 2,
                 k_source: 4,
                 force_limited: 1,
             },
-            applied_n: [16.0, 17.0, 18.0, 19.0],
-            touching: [true, false],
-            slipping: [false, true],
+            n_contacts: 2,
+            applied_n: [
+                16.0, 17.0, 18.0, 19.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            ],
+            touching: [true, false, false, false, false, false],
+            slipping: [false, true, false, false, false, false],
             late: true,
         }
     }

@@ -56,7 +56,7 @@ use grasp_records::RecordError;
 use grasp_rt as rt;
 use hdrhistogram::CreationError;
 
-use crate::dynamics::{EventCounters, Plant, PlantError, PlantParams};
+use crate::dynamics::{EventCounters, PerContact, Plant, PlantError, PlantParams, MAX_FINGERS};
 use crate::faults::{Actuators, Injector};
 use crate::faulty_link::{FaultyLink, LinkCounters, Published};
 use crate::health::{peak_rss_kb, Event};
@@ -262,30 +262,36 @@ pub struct Outcome {
     pub grant: rt::RtGrant,
 }
 
-/// The plant's parameters from the scenario (normals made unit; a missing contact is zero).
+/// The plant's parameters from the scenario: its k contacts (normals made unit), the entries
+/// after them zero. A scenario with more than [`MAX_FINGERS`] contacts (which the scenario's
+/// validation refuses) keeps its contact count, which [`Plant::new`] then refuses.
 pub fn plant_params(s: &Scenario) -> PlantParams {
-    let c = |i: usize| s.contacts.get(i).cloned();
-    let pos = |i| c(i).map_or([0.0; 2], |c| c.position_m);
-    let nrm = |i| {
-        c(i).map_or([0.0; 2], |c| {
-            let l = c.normal[0].hypot(c.normal[1]);
-            [c.normal[0] / l, c.normal[1] / l]
-        })
-    };
+    let mut contacts_m = [[0.0; 2]; MAX_FINGERS];
+    let mut normals = [[0.0; 2]; MAX_FINGERS];
+    for (c, (r, n)) in s
+        .contacts
+        .iter()
+        .zip(contacts_m.iter_mut().zip(normals.iter_mut()))
+    {
+        let l = c.normal[0].hypot(c.normal[1]);
+        *r = c.position_m;
+        *n = [c.normal[0] / l, c.normal[1] / l];
+    }
     PlantParams {
         mass_kg: s.object.mass_kg,
         inertia_kg_m2: s.object.inertia_kg_m2,
         stiffness: s.environment.stiffness,
         rest_pose: s.environment.rest_pose,
-        contacts_m: [pos(0), pos(1)],
-        normals: [nrm(0), nrm(1)],
+        n_contacts: s.contacts.len(),
+        contacts_m,
+        normals,
         mu: s.friction.mu,
         actuator_limit_n: s.plant.actuator_limit_n,
     }
 }
 
 /// The contact flags of a sensor sample.
-pub fn contact_flags(touching: [bool; 2], slipping: [bool; 2]) -> u32 {
+pub fn contact_flags(touching: PerContact<bool>, slipping: PerContact<bool>) -> u32 {
     let bit = |on: bool, flag: u32| if on { flag } else { 0 };
     bit(touching[0], CONTACT1_TOUCHING)
         | bit(touching[1], CONTACT2_TOUCHING)
@@ -308,8 +314,8 @@ struct Shell<'a> {
     hold: CommandHold,
     recorder: Recorder,
     actuators: Actuators,
-    touching: [bool; 2],
-    slipping: [bool; 2],
+    touching: PerContact<bool>,
+    slipping: PerContact<bool>,
     period_s: f64,
     substeps: u32,
     peer_timeout_ns: u64,
@@ -352,6 +358,7 @@ impl Shell<'_> {
         self.slipping = step.slipping;
         self.recorder.period(&Row {
             t_s,
+            n_contacts: self.plant.n_contacts(),
             state,
             command: decision.command,
             applied_n: step.applied_n,
@@ -449,6 +456,7 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         cfg.exit_on_controller_loss,
         cfg.controller_loss_timeout.map(ns),
     ));
+    let touching = plant.touching();
     let mut shell = Shell {
         stop,
         plant,
@@ -458,8 +466,8 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         hold,
         recorder,
         actuators: Actuators::default(),
-        touching: [true; 2],
-        slipping: [false; 2],
+        touching,
+        slipping: [false; MAX_FINGERS],
         period_s: s.period_s(),
         substeps: s.plant.substeps,
         peer_timeout_ns: ns(cfg.peer_timeout),
@@ -509,13 +517,14 @@ mod tests {
 
     #[test]
     fn contact_flags_carry_each_contact_in_its_bit() {
-        assert_eq!(contact_flags([false; 2], [false; 2]), 0);
+        let two = |a: bool, b: bool| [a, b, false, false, false, false];
+        assert_eq!(contact_flags(two(false, false), two(false, false)), 0);
         assert_eq!(
-            contact_flags([true, false], [false, true]),
+            contact_flags(two(true, false), two(false, true)),
             CONTACT1_TOUCHING | CONTACT2_SLIPPING
         );
         assert_eq!(
-            contact_flags([true; 2], [true; 2]),
+            contact_flags(two(true, true), two(true, true)),
             CONTACT1_TOUCHING | CONTACT2_TOUCHING | CONTACT1_SLIPPING | CONTACT2_SLIPPING
         );
     }

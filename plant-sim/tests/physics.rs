@@ -5,10 +5,25 @@
 use core::f64::consts::{PI, TAU};
 use plant_sim::contact::{apply_contact, tangent_of};
 use plant_sim::dynamics::{
-    contact_points_base, energy_j, evaluate, normals_base, rigid_body_derivative, rotate, Plant,
-    PlantError, PlantParams, IOMEGA, IPHI, IVX, IVY, IX, IY,
+    contact_points_base, energy_j, evaluate, normals_base, padded, rigid_body_derivative, rotate,
+    Forces, PerContact, Plant, PlantError, PlantParams, FORCE_LEN, IOMEGA, IPHI, IVX, IVY, IX, IY,
+    MAX_FINGERS,
 };
 use plant_sim::sensor::{Rng, Sensor, SensorError, SensorModel};
+
+/// `K` fingers' forces `[f1x, f1y, ...]`, the other components zero.
+fn cmd<const N: usize>(f: [f64; N]) -> Forces {
+    let mut out = [0.0; FORCE_LEN];
+    out[..N].copy_from_slice(&f);
+    out
+}
+
+/// Flags of two contacts, the unused ones false.
+fn two(a: bool, b: bool) -> PerContact<bool> {
+    let mut out = [false; MAX_FINGERS];
+    out[..2].copy_from_slice(&[a, b]);
+    out
+}
 
 /// The paper's section 6 object, with normals chosen for the tests (the paper gives none).
 fn paper_params() -> PlantParams {
@@ -17,8 +32,9 @@ fn paper_params() -> PlantParams {
         inertia_kg_m2: 1.3202e-3,
         stiffness: [15.0, 12.0, 0.3881],
         rest_pose: [0.0, 0.0, 0.0],
-        contacts_m: [[0.05, 0.07], [0.05, 0.0289]],
-        normals: [[0.0, -1.0], [0.0, 1.0]],
+        n_contacts: 2,
+        contacts_m: padded([[0.05, 0.07], [0.05, 0.0289]]),
+        normals: padded([[0.0, -1.0], [0.0, 1.0]]),
         mu: 0.5,
         actuator_limit_n: None,
     }
@@ -28,8 +44,8 @@ fn paper_params() -> PlantParams {
 /// right face pushing -x.
 fn antipodal_params() -> PlantParams {
     PlantParams {
-        contacts_m: [[-0.05, 0.0], [0.05, 0.0]],
-        normals: [[1.0, 0.0], [-1.0, 0.0]],
+        contacts_m: padded([[-0.05, 0.0], [0.05, 0.0]]),
+        normals: padded([[1.0, 0.0], [-1.0, 0.0]]),
         ..paper_params()
     }
 }
@@ -46,15 +62,15 @@ fn free_oscillation_conserves_energy() {
     let steps = 1200;
     let mut max_drift = 0.0_f64;
     for _ in 0..steps {
-        let report = plant.step([0.0; 4], period_s, 10);
-        assert_eq!(report.applied_n, [0.0; 4]);
-        assert_eq!(report.touching, [false, false]);
+        let report = plant.step(cmd([0.0; 4]), period_s, 10);
+        assert_eq!(report.applied_n, [0.0; FORCE_LEN]);
+        assert_eq!(report.touching, two(false, false));
         let drift = (energy_j(&params, &report.state) - e0).abs() / e0;
         max_drift = max_drift.max(drift);
     }
     assert!(max_drift < 1e-6, "relative energy drift {max_drift}");
     // Zero command never pushes: each contact is lost once, on the first sub-step.
-    assert_eq!(plant.counters().contact_losses, [1, 1]);
+    assert_eq!(plant.counters().contact_losses, [1, 1, 0, 0, 0, 0]);
     assert_eq!(plant.counters().total_slip_events(), 0);
     assert!((plant.time_s() - 1.2).abs() < 1e-9);
 }
@@ -89,7 +105,7 @@ fn free_oscillation_has_spring_periods() {
     let mut dy = Vec::with_capacity(n);
     let mut dphi = Vec::with_capacity(n);
     for _ in 0..n {
-        let r = plant.step([0.0; 4], period_s, 2);
+        let r = plant.step(cmd([0.0; 4]), period_s, 2);
         t.push(r.time_s);
         dx.push(r.state[IX] - 0.1);
         dy.push(r.state[IY] + 0.2);
@@ -115,7 +131,7 @@ fn free_oscillation_has_spring_periods() {
 
 /// Fingertip forces that hold the antipodal object at `pose`: equal shares of the spring force,
 /// a squeeze along the contact line and a couple perpendicular to it for the spring torque.
-fn holding_command(params: &PlantParams, pose: [f64; 3], squeeze_n: f64) -> [f64; 4] {
+fn holding_command(params: &PlantParams, pose: [f64; 3], squeeze_n: f64) -> Forces {
     let [kx, ky, kphi] = params.stiffness;
     let f = [
         kx * (pose[0] - params.rest_pose[0]),
@@ -128,12 +144,12 @@ fn holding_command(params: &PlantParams, pose: [f64; 3], squeeze_n: f64) -> [f64
     let len = d[0].hypot(d[1]);
     let v = tangent_of([d[0] / len, d[1] / len]);
     let w = tau / len;
-    [
+    cmd([
         0.5 * f[0] + squeeze_n * n[0][0] + w * v[0],
         0.5 * f[1] + squeeze_n * n[0][1] + w * v[1],
         0.5 * f[0] + squeeze_n * n[1][0] - w * v[0],
         0.5 * f[1] + squeeze_n * n[1][1] - w * v[1],
-    ]
+    ])
 }
 
 #[test]
@@ -148,7 +164,7 @@ fn spring_force_holds_pose() {
         let x0 = [pose[0], 0.0, pose[1], 0.0, pose[2], 0.0];
         // The command is feasible: both contacts push inside their cones.
         let e = evaluate(&params, &x0, &command);
-        for flags in e.flags {
+        for flags in e.flags.iter().take(2) {
             assert!(flags.touching && !flags.slipping && !flags.saturated);
         }
         for (a, c) in e.applied_n.iter().zip(command.iter()) {
@@ -160,7 +176,7 @@ fn spring_force_holds_pose() {
         let mut plant = Plant::new(params, x0).unwrap();
         for _ in 0..1000 {
             let r = plant.step(command, 1e-3, 4);
-            assert_eq!(r.touching, [true, true]);
+            assert_eq!(r.touching, two(true, true));
         }
         let s = plant.state();
         for (a, b) in s.iter().zip(x0.iter()) {
@@ -239,30 +255,30 @@ fn plant_counts_losses_slips_and_saturations() {
     let mut plant = Plant::new(params, x0).unwrap();
     // Finger 1 pushes inside its cone, finger 2 pulls: one loss, on the transition only.
     for _ in 0..3 {
-        let r = plant.step([1.0, 0.1, 1.0, 0.0], 1e-3, 5);
-        assert_eq!(r.touching, [true, false]);
-        assert_eq!(r.applied_n[2..], [0.0, 0.0]);
+        let r = plant.step(cmd([1.0, 0.1, 1.0, 0.0]), 1e-3, 5);
+        assert_eq!(r.touching, two(true, false));
+        assert_eq!(r.applied_n[2..], [0.0; FORCE_LEN - 2]);
     }
-    assert_eq!(plant.counters().contact_losses, [0, 1]);
+    assert_eq!(plant.counters().contact_losses, [0, 1, 0, 0, 0, 0]);
     // Finger 2 pushes again: contact re-established; then pulls again: a second loss.
-    let r = plant.step([1.0, 0.0, -1.0, 0.0], 1e-3, 5);
-    assert_eq!(r.touching, [true, true]);
-    let r = plant.step([1.0, 0.0, 1.0, 0.0], 1e-3, 5);
-    assert_eq!(r.touching, [true, false]);
-    assert_eq!(r.counters.contact_losses, [0, 2]);
+    let r = plant.step(cmd([1.0, 0.0, -1.0, 0.0]), 1e-3, 5);
+    assert_eq!(r.touching, two(true, true));
+    let r = plant.step(cmd([1.0, 0.0, 1.0, 0.0]), 1e-3, 5);
+    assert_eq!(r.touching, two(true, false));
+    assert_eq!(r.counters.contact_losses, [0, 2, 0, 0, 0, 0]);
     // Finger 1 outside its cone for three periods of five sub-steps: three slip events.
     for _ in 0..3 {
-        let r = plant.step([1.0, 2.0, -1.0, 0.0], 1e-3, 5);
-        assert_eq!(r.slipping, [true, false]);
+        let r = plant.step(cmd([1.0, 2.0, -1.0, 0.0]), 1e-3, 5);
+        assert_eq!(r.slipping, two(true, false));
     }
-    assert_eq!(plant.counters().slip_events, [3, 0]);
+    assert_eq!(plant.counters().slip_events, [3, 0, 0, 0, 0, 0]);
     // Finger 2 above the actuator limit for two periods: two saturations.
     for _ in 0..2 {
-        let r = plant.step([1.0, 0.0, -10.0, 0.0], 1e-3, 5);
-        assert_eq!(r.saturated, [false, true]);
+        let r = plant.step(cmd([1.0, 0.0, -10.0, 0.0]), 1e-3, 5);
+        assert_eq!(r.saturated, two(false, true));
         assert!((r.applied_n[2] + 4.0).abs() < 1e-12);
     }
-    assert_eq!(plant.counters().saturations, [0, 2]);
+    assert_eq!(plant.counters().saturations, [0, 2, 0, 0, 0, 0]);
 }
 
 #[test]
@@ -270,38 +286,38 @@ fn normals_rotate_with_the_object() {
     let params = antipodal_params();
     // Turned by 90 degrees, finger 1's inward normal points along +y in the base frame.
     let state = [0.0, 0.0, 0.0, 0.0, PI / 2.0, 0.0];
-    let e = evaluate(&params, &state, &[1.0, -0.01, 0.0, -1.0]);
+    let e = evaluate(&params, &state, &cmd([1.0, -0.01, 0.0, -1.0]));
     assert!(
         !e.flags[0].touching,
         "a +x push is (almost) tangential after the turn"
     );
     assert!(e.flags[1].touching);
-    let e = evaluate(&params, &state, &[0.0, 1.0, 0.0, -1.0]);
+    let e = evaluate(&params, &state, &cmd([0.0, 1.0, 0.0, -1.0]));
     assert!(e.flags[0].touching && !e.flags[0].slipping);
 }
 
 #[test]
 fn torque_sign_positive_for_y_force_at_positive_x() {
     let params = PlantParams {
-        contacts_m: [[0.05, 0.0], [-0.05, 0.0]],
-        normals: [[0.0, 1.0], [0.0, 1.0]],
+        contacts_m: padded([[0.05, 0.0], [-0.05, 0.0]]),
+        normals: padded([[0.0, 1.0], [0.0, 1.0]]),
         ..paper_params()
     };
     let s = [0.0; 6];
-    let d = rigid_body_derivative(&params, &s, &[0.0, 1.0, 0.0, 0.0]);
+    let d = rigid_body_derivative(&params, &s, &cmd([0.0, 1.0, 0.0, 0.0]));
     assert!((d[IOMEGA] - 0.05 / params.inertia_kg_m2).abs() < 1e-9);
     assert!((d[IVY] - 1.0 / params.mass_kg).abs() < 1e-12);
     assert_eq!(d[IVX], 0.0);
     // A +x force at a contact at +y turns the object clockwise (tau = x fy - y fx).
     let up = PlantParams {
-        contacts_m: [[0.0, 0.05], [0.0, -0.05]],
+        contacts_m: padded([[0.0, 0.05], [0.0, -0.05]]),
         ..params
     };
-    let d = rigid_body_derivative(&up, &s, &[1.0, 0.0, 0.0, 0.0]);
+    let d = rigid_body_derivative(&up, &s, &cmd([1.0, 0.0, 0.0, 0.0]));
     assert!(d[IOMEGA] < 0.0);
     // Through the contact model and the integrator: the object starts turning counter-clockwise.
     let mut plant = Plant::new(params, s).unwrap();
-    let r = plant.step([0.0, 1.0, 0.0, 0.0], 1e-3, 4);
+    let r = plant.step(cmd([0.0, 1.0, 0.0, 0.0]), 1e-3, 4);
     assert!(r.state[IOMEGA] > 0.0 && r.state[IPHI] > 0.0);
     let expected = 0.05 / params.inertia_kg_m2 * 1e-3;
     assert!((r.state[IOMEGA] - expected).abs() < 1e-3 * expected);
@@ -320,7 +336,7 @@ fn invalid_parameters_are_typed_errors() {
         PlantError::InvalidMass(0.0)
     );
     let bad_normal = PlantParams {
-        normals: [[0.0, 1.0], [0.5, 0.5]],
+        normals: padded([[0.0, 1.0], [0.5, 0.5]]),
         ..good
     };
     assert!(matches!(
@@ -345,7 +361,7 @@ fn invalid_parameters_are_typed_errors() {
     ));
     // Almost-unit normals are accepted and normalised.
     let almost = PlantParams {
-        normals: [[0.0, -1.0005], [0.0, 1.0]],
+        normals: padded([[0.0, -1.0005], [0.0, 1.0]]),
         ..good
     };
     let plant = Plant::new(almost, x0).unwrap();
@@ -356,12 +372,12 @@ fn invalid_parameters_are_typed_errors() {
 fn degenerate_step_arguments_do_not_advance() {
     let mut plant = Plant::new(antipodal_params(), [0.01, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
     let before = plant.state();
-    let r = plant.step([1.0, 0.0, -1.0, 0.0], f64::NAN, 4);
+    let r = plant.step(cmd([1.0, 0.0, -1.0, 0.0]), f64::NAN, 4);
     assert_eq!(r.state, before);
     assert_eq!(r.time_s, 0.0);
-    assert_eq!(r.applied_n, [1.0, 0.0, -1.0, 0.0]);
+    assert_eq!(r.applied_n, cmd([1.0, 0.0, -1.0, 0.0]));
     // Zero sub-steps count as one.
-    let r = plant.step([0.0; 4], 1e-3, 0);
+    let r = plant.step(cmd([0.0; 4]), 1e-3, 0);
     assert!(r.time_s > 0.0);
     assert!(r.state[IX] < before[IX]);
 }
