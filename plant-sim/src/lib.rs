@@ -1,8 +1,9 @@
 //! # plant-sim
 //!
-//! Simulated plant for the two-finger planar grasp controller: the rigid object in its
-//! environment springs ([`dynamics`]), driven by fingertip forces through Coulomb point contacts
-//! ([`contact`]) and observed through an optional noisy, quantised sensor ([`sensor`]).
+//! Simulated plant for the planar grasp controller: the rigid object in its environment springs
+//! ([`dynamics`]), driven by the fingertip forces of k = 2 to 6 fingers through Coulomb point
+//! contacts ([`contact`], one model per contact) and observed through an optional noisy,
+//! quantised sensor ([`sensor`]).
 //!
 //! The process's loop ([`run`]) is a thin shell of I/O around parts with one concern each:
 //! pacing ([`pacer`]), fault injection ([`faults`], [`faulty_link`]), waiting for the
