@@ -20,7 +20,9 @@
 //! expected). [`CommandHold::on_refused`] takes a command the link refused: a non-finite
 //! number, a wrong magic or kind is counted by [`Refusal`] and never applied; in lock-step it
 //! is the period's (refused) answer, so the run goes on; in real time the wait goes on until
-//! the deadline. A protocol version mismatch ends the run (the peer speaks another protocol).
+//! the deadline. A protocol version mismatch ends the run (the peer speaks another protocol), and
+//! so does a command for another number of fingers than the scenario's contacts (the peer runs
+//! another scenario): the link refuses it ([`DecodeError::CountMismatch`], naming both counts).
 //!
 //! # At the end of the period
 //!
@@ -80,7 +82,12 @@ impl Refusal {
             DecodeError::NonFinite { .. } => Some(Self::NonFinite),
             DecodeError::BadMagic { .. } => Some(Self::BadMagic),
             DecodeError::WrongKind { .. } => Some(Self::WrongKind),
-            DecodeError::VersionMismatch { .. } => None,
+            // A peer of another version, another finger count, or one that writes where its
+            // count says nothing is: not a bad command but a peer to refuse altogether.
+            DecodeError::VersionMismatch { .. }
+            | DecodeError::BadCount { .. }
+            | DecodeError::CountMismatch { .. }
+            | DecodeError::UnusedNotZero { .. } => None,
         }
     }
 }
@@ -107,23 +114,14 @@ pub struct CommandFields {
     pub force_limited: u8,
 }
 
-/// `v` in the first entries of a zero array of `N`.
-fn widened<const M: usize, const N: usize>(v: [f64; M]) -> [f64; N] {
-    let mut out = [0.0; N];
-    for (o, x) in out.iter_mut().zip(v) {
-        *o = x;
-    }
-    out
-}
-
 impl From<&CommandSample> for CommandFields {
     fn from(c: &CommandSample) -> Self {
         Self {
-            forces_n: widened(c.forces_n),
-            equilibrating_n: widened(c.equilibrating_n),
+            forces_n: c.forces_n,
+            equilibrating_n: c.equilibrating_n,
             k_n: c.k_n,
-            theta_before_rad: widened(c.theta_before_rad),
-            theta_rad: widened(c.theta_rad),
+            theta_before_rad: c.theta_before_rad,
+            theta_rad: c.theta_rad,
             grip_status: c.grip_status,
             k_source: c.k_source,
             force_limited: c.force_limited,
@@ -212,6 +210,10 @@ impl HoldCounters {
 
 /// What came of the wait for one sample's answer.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "a command (328 B) moved by value: boxing it would allocate in the loop"
+)]
 pub enum Reply {
     /// A command answering it (control or safe hold).
     Answer(CommandSample),
@@ -224,6 +226,10 @@ pub enum Reply {
 
 /// Whether the wait for the answer is over.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "a command (328 B) moved by value: boxing it would allocate in the loop"
+)]
 pub enum WaitStep {
     /// It is: this is the period's reply.
     Done(Reply),
@@ -380,7 +386,7 @@ impl CommandHold {
     /// The link refused a command while waiting: counted by reason, never applied.
     ///
     /// # Errors
-    /// [`HoldError::Protocol`] for a protocol version mismatch.
+    /// [`HoldError::Protocol`] for a protocol version or finger count mismatch.
     pub fn on_refused(&mut self, e: &DecodeError) -> Result<WaitStep, HoldError> {
         let reason = Refusal::from_decode(e).ok_or(HoldError::Protocol(*e))?;
         if let Some(n) = self.counters.refused.get_mut(reason as usize) {
@@ -492,8 +498,8 @@ mod tests {
     }
 
     fn command(seq: u64, f: f64) -> CommandSample {
-        let mut c = CommandSample::new(seq);
-        c.forces_n = [f, -f, f, -f];
+        let mut c = CommandSample::new(seq, 2);
+        c.forces_n[..4].copy_from_slice(&[f, -f, f, -f]);
         c.k_n = -f;
         c
     }
@@ -769,6 +775,48 @@ mod tests {
         assert!(HoldError::Protocol(e)
             .to_string()
             .contains("protocol version mismatch: this build speaks 1, peer sent 7"));
+    }
+
+    #[test]
+    fn a_command_for_another_finger_count_ends_the_run_naming_both_counts() {
+        let mut sut = CommandHold::new(cfg(TimingMode::Lockstep));
+        // What the link reports for a two-finger command to a three-contact plant.
+        let mut c = CommandSample::new(0, 2);
+        c.forces_n[..4].copy_from_slice(&[1.0, 2.0, 3.0, 4.0]);
+        let e = c.check_count(3).unwrap_err();
+        assert_eq!(sut.on_refused(&e), Err(HoldError::Protocol(e)));
+        assert_eq!(sut.counters.refused_total(), 0);
+        let text = HoldError::Protocol(e).to_string();
+        assert!(
+            text.contains("this side's scenario has 3 contacts, peer sent n_fingers = 2"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn a_three_finger_command_reaches_the_actuators_with_every_finger() {
+        let mut sut = CommandHold::new(cfg(TimingMode::Lockstep));
+        let mut c = CommandSample::new(0, 3);
+        c.forces_n[..6].copy_from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        c.equilibrating_n[..6].copy_from_slice(&[0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
+        c.theta_rad[..3].copy_from_slice(&[0.1, 0.2, 0.3]);
+        c.validate().unwrap();
+        let d = period(&mut sut, 0, &[c]);
+        assert!(!d.late);
+        assert_eq!(d.command.forces_n, c.forces_n);
+        assert_eq!(d.command.equilibrating_n[4..6], [2.5, 3.0]);
+        assert_eq!(d.command.theta_rad, [0.1, 0.2, 0.3, 0.0, 0.0, 0.0]);
+        // A release on timeout lets go of every finger.
+        let mut sut = CommandHold::new(HoldConfig {
+            on_command_timeout: TimeoutAction::Release,
+            ..cfg(TimingMode::Lockstep)
+        });
+        period(&mut sut, 0, &[c]);
+        let held: Vec<_> = (1..=3)
+            .map(|seq| period(&mut sut, seq, &[]).command)
+            .collect();
+        assert_eq!(held[0].forces_n, c.forces_n);
+        assert_eq!(held[2].forces_n, [0.0; 12]);
     }
 
     #[test]

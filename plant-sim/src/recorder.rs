@@ -3,10 +3,10 @@
 //! latency and, in real time, how late each period began. Histograms have fixed bounds and are
 //! allocated before the loop; recording allocates nothing.
 
-use grasp_records::{RecordError, TrajectoryRow, TrajectoryWriter};
+use grasp_records::{FingerRow, RecordError, TrajectoryRow, TrajectoryWriter};
 use hdrhistogram::{CreationError, Histogram};
 
-use crate::dynamics::{Forces, PerContact};
+use crate::dynamics::{Forces, PerContact, MAX_FINGERS};
 use crate::hold::CommandFields;
 use crate::pacer::PeriodStart;
 
@@ -46,7 +46,7 @@ impl Row {
         let [touching1, touching2, ..] = self.touching;
         let [slipping1, slipping2, ..] = self.slipping;
         let [applied1x_n, applied1y_n, applied2x_n, applied2y_n, ..] = self.applied_n;
-        TrajectoryRow {
+        let mut row = TrajectoryRow {
             t_s: self.t_s,
             x_m,
             vx_m_s,
@@ -79,6 +79,27 @@ impl Row {
             applied2x_n,
             applied2y_n,
             late: self.late,
+            // Fingers 3 to 6: set below (empty columns for the fingers the run does not have).
+            ..TrajectoryRow::default()
+        };
+        for i in 2..self.n_contacts.min(MAX_FINGERS) {
+            row.set_finger(i, Some(self.finger(i)));
+        }
+        row
+    }
+
+    /// Finger `i`'s columns (`i < MAX_FINGERS`).
+    fn finger(&self, i: usize) -> FingerRow {
+        let c = &self.command;
+        let pair = |v: &Forces| [v[2 * i], v[2 * i + 1]];
+        FingerRow {
+            force_n: pair(&c.forces_n),
+            equilibrating_n: pair(&c.equilibrating_n),
+            theta_before_deg: c.theta_before_rad[i].to_degrees(),
+            theta_deg: c.theta_rad[i].to_degrees(),
+            touching: self.touching[i],
+            slipping: self.slipping[i],
+            applied_n: pair(&self.applied_n),
         }
     }
 }
@@ -213,6 +234,67 @@ mod tests {
         assert!(r.force_limited && r.late);
         assert_eq!(r.touching(), [true, false]);
         assert_eq!(r.slipping(), [false, true]);
+    }
+
+    #[test]
+    fn a_two_finger_row_leaves_the_columns_of_fingers_three_to_six_empty() {
+        let r = row().to_record();
+        assert_eq!(r.n_fingers(), 2);
+        assert!((2..MAX_FINGERS).all(|i| r.finger(i).is_none()));
+        assert_eq!(r.inconsistent_finger(), None);
+    }
+
+    #[test]
+    fn a_three_finger_row_fills_finger_three_and_leaves_four_to_six_empty() {
+        let mut three = row();
+        three.n_contacts = 3;
+        three.command.forces_n[4..6].copy_from_slice(&[20.0, 21.0]);
+        three.command.equilibrating_n[4..6].copy_from_slice(&[22.0, 23.0]);
+        three.command.theta_before_rad[2] = core::f64::consts::FRAC_PI_4;
+        three.command.theta_rad[2] = -core::f64::consts::FRAC_PI_2;
+        three.applied_n[4..6].copy_from_slice(&[24.0, 25.0]);
+        three.touching[2] = true;
+        three.slipping[2] = true;
+        let r = three.to_record();
+        assert_eq!(r.n_fingers(), 3);
+        assert_eq!(r.inconsistent_finger(), None);
+        assert_eq!(
+            r.finger(2),
+            Some(FingerRow {
+                force_n: [20.0, 21.0],
+                equilibrating_n: [22.0, 23.0],
+                theta_before_deg: 45.0,
+                theta_deg: -90.0,
+                touching: true,
+                slipping: true,
+                applied_n: [24.0, 25.0],
+            })
+        );
+        assert!((3..MAX_FINGERS).all(|i| r.finger(i).is_none()));
+        // Fingers 1 and 2 keep their columns.
+        assert_eq!(r.forces_n(), [7.0, 8.0, 9.0, 10.0]);
+        assert_eq!(r.touching(), [true, false]);
+    }
+
+    #[test]
+    fn a_six_finger_row_fills_every_column_and_reads_back_from_the_file() {
+        let mut six = row();
+        six.n_contacts = MAX_FINGERS;
+        // No NaN, so that the row read back compares equal.
+        six.command.theta_before_rad[1] = 0.5;
+        for (i, v) in six.applied_n.iter_mut().enumerate() {
+            *v = 100.0 + i as f64;
+        }
+        let p = std::env::temp_dir().join(format!("plant-sim-six-{}.csv", std::process::id()));
+        let mut sut = Recorder::new(Some(TrajectoryWriter::create(&p).unwrap())).unwrap();
+        sut.period(&six).unwrap();
+        sut.finish().unwrap();
+        let back = grasp_records::read_trajectory(&p).unwrap();
+        let _ = std::fs::remove_file(&p);
+        assert_eq!(back.len(), 1);
+        assert_eq!(back[0].n_fingers(), MAX_FINGERS);
+        assert_eq!(back[0].finger(5).unwrap().applied_n, [110.0, 111.0]);
+        assert_eq!(back[0], six.to_record());
     }
 
     #[test]

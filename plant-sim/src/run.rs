@@ -49,8 +49,7 @@ use std::time::Duration;
 
 use grasp_config::{FaultSpec, Scenario, TimingMode};
 use grasp_ipc::{
-    LinkError, PlantLink, SensorSample, WaitMode, CONTACT1_SLIPPING, CONTACT1_TOUCHING,
-    CONTACT2_SLIPPING, CONTACT2_TOUCHING, END_OF_RUN,
+    slipping_bit, touching_bit, LinkError, PlantLink, SensorSample, WaitMode, END_OF_RUN,
 };
 use grasp_records::RecordError;
 use grasp_rt as rt;
@@ -290,13 +289,17 @@ pub fn plant_params(s: &Scenario) -> PlantParams {
     }
 }
 
-/// The contact flags of a sensor sample.
+/// The contact flags of a sensor sample: bit `i` for contact `i + 1` touching, bit `8 + i`
+/// for it slipping (the unused contacts' flags are false, their bits zero).
 pub fn contact_flags(touching: PerContact<bool>, slipping: PerContact<bool>) -> u32 {
     let bit = |on: bool, flag: u32| if on { flag } else { 0 };
-    bit(touching[0], CONTACT1_TOUCHING)
-        | bit(touching[1], CONTACT2_TOUCHING)
-        | bit(slipping[0], CONTACT1_SLIPPING)
-        | bit(slipping[1], CONTACT2_SLIPPING)
+    touching
+        .iter()
+        .zip(slipping.iter())
+        .enumerate()
+        .fold(0, |flags, (i, (&t, &s))| {
+            flags | bit(t, touching_bit(i)) | bit(s, slipping_bit(i))
+        })
 }
 
 /// A duration in ns, saturated at `u64::MAX` (584 years).
@@ -442,12 +445,19 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         _ => None,
     };
     let recorder = Recorder::new(trajectory)?;
-    let link = PlantLink::open(&cfg.run_id, cfg.wait)?;
+    let mut link = PlantLink::open(&cfg.run_id, cfg.wait)?;
+    // The plant's number of contacts, sent in every sensor sample (`n_contacts`); a controller
+    // of another finger count is refused like one of another version.
+    let n_contacts = plant.n_contacts();
+    link.expect_count(n_contacts);
     let grant = rt::setup(cfg.cpu, cfg.fifo);
     for r in &grant.refusals {
         eprintln!("plant-sim: {r}");
     }
-    let mut link = FaultyLink::new(link, Injector::new(cfg.faults.clone(), cfg.fault_seed));
+    let injector = Injector::new(cfg.faults.clone(), cfg.fault_seed);
+    // Plant::new checked the count: 2 to 6.
+    let stamp = u8::try_from(n_contacts).unwrap_or(u8::MAX);
+    let mut link = FaultyLink::new(link, injector, stamp);
     link.link_mut().wait_for_peer(cfg.peer_timeout)?;
 
     let hold = CommandHold::new(HoldConfig::from_scenario(
@@ -495,7 +505,13 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         return Err(RunError::ControllerGone { seq: cycles });
     }
     // Tell the controller the run is over.
-    let end = SensorSample::new(cycles, rt::monotonic_ns(), shell.plant.state(), END_OF_RUN);
+    let end = SensorSample::new(
+        cycles,
+        rt::monotonic_ns(),
+        shell.plant.state(),
+        END_OF_RUN,
+        stamp,
+    );
     let _ = shell.link.link_mut().send(end);
     progress.done(cycles);
     Ok(Outcome {
@@ -517,16 +533,36 @@ mod tests {
 
     #[test]
     fn contact_flags_carry_each_contact_in_its_bit() {
-        let two = |a: bool, b: bool| [a, b, false, false, false, false];
-        assert_eq!(contact_flags(two(false, false), two(false, false)), 0);
+        let flags = |t: [bool; MAX_FINGERS], s: [bool; MAX_FINGERS]| contact_flags(t, s);
+        let none = [false; MAX_FINGERS];
+        assert_eq!(flags(none, none), 0);
+        let two = [true, true, false, false, false, false];
         assert_eq!(
-            contact_flags(two(true, false), two(false, true)),
-            CONTACT1_TOUCHING | CONTACT2_SLIPPING
+            flags(
+                [true, false, false, false, false, false],
+                [false, true, false, false, false, false]
+            ),
+            grasp_ipc::CONTACT1_TOUCHING | grasp_ipc::CONTACT2_SLIPPING
         );
+        assert_eq!(flags(two, two), 0b11 | 0b11 << 8);
+        // Three contacts: bits 0..2 touching, 8..10 slipping (the protocol's layout).
+        let three = [true, true, true, false, false, false];
+        assert_eq!(flags(three, none), 0b111);
         assert_eq!(
-            contact_flags(two(true, true), two(true, true)),
-            CONTACT1_TOUCHING | CONTACT2_TOUCHING | CONTACT1_SLIPPING | CONTACT2_SLIPPING
+            flags(three, [false, false, true, false, false, false]),
+            0b111 | 1 << 10
         );
+        // Six: every bit of the two bytes, and nothing else (END_OF_RUN stays clear).
+        let six = [true; MAX_FINGERS];
+        assert_eq!(flags(six, six), 0x3f | 0x3f << 8);
+        assert_eq!(flags(six, six) & END_OF_RUN, 0);
+        // Each contact flag is the protocol's bit for it.
+        for i in 0..MAX_FINGERS {
+            let mut one = none;
+            one[i] = true;
+            assert_eq!(flags(one, none), touching_bit(i));
+            assert_eq!(flags(none, one), slipping_bit(i));
+        }
     }
 
     #[test]
