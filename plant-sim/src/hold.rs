@@ -20,7 +20,9 @@
 //! expected). [`CommandHold::on_refused`] takes a command the link refused: a non-finite
 //! number, a wrong magic or kind is counted by [`Refusal`] and never applied; in lock-step it
 //! is the period's (refused) answer, so the run goes on; in real time the wait goes on until
-//! the deadline. A protocol version mismatch ends the run (the peer speaks another protocol).
+//! the deadline. A protocol version mismatch ends the run (the peer speaks another protocol), and
+//! so does a command for another number of fingers than the scenario's contacts (the peer runs
+//! another scenario): the link refuses it ([`DecodeError::CountMismatch`], naming both counts).
 //!
 //! # At the end of the period
 //!
@@ -42,6 +44,7 @@
 use grasp_config::{Scenario, TimeoutAction, TimingMode};
 use grasp_ipc::{CommandSample, DecodeError, SAFE_HOLD_FLAG};
 
+use crate::dynamics::{Forces, PerContact};
 use crate::health::{Event, EventKind, EventLog};
 
 /// Why a command was refused.
@@ -89,19 +92,20 @@ impl Refusal {
     }
 }
 
-/// The fields of a command the actuators apply and the trajectory keeps.
+/// The fields of a command the actuators apply and the trajectory keeps, for up to
+/// [`MAX_FINGERS`](crate::dynamics::MAX_FINGERS) fingers (the entries of the unused fingers zero).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct CommandFields {
-    /// Total fingertip command, N.
-    pub forces_n: [f64; 4],
+    /// Total fingertip command `[f1x, f1y, ..., f6x, f6y]`, N.
+    pub forces_n: Forces,
     /// Without internal force, N.
-    pub equilibrating_n: [f64; 4],
+    pub equilibrating_n: Forces,
     /// Internal force, N.
     pub k_n: f64,
     /// Friction angles without internal force, rad.
-    pub theta_before_rad: [f64; 2],
+    pub theta_before_rad: PerContact<f64>,
     /// Friction angles of the command, rad.
-    pub theta_rad: [f64; 2],
+    pub theta_rad: PerContact<f64>,
     /// Grip status code.
     pub grip_status: u8,
     /// Source of k.
@@ -113,17 +117,11 @@ pub struct CommandFields {
 impl From<&CommandSample> for CommandFields {
     fn from(c: &CommandSample) -> Self {
         Self {
-            // Two fingers (the link refuses commands of another count): the first entries.
-            forces_n: [c.forces_n[0], c.forces_n[1], c.forces_n[2], c.forces_n[3]],
-            equilibrating_n: [
-                c.equilibrating_n[0],
-                c.equilibrating_n[1],
-                c.equilibrating_n[2],
-                c.equilibrating_n[3],
-            ],
+            forces_n: c.forces_n,
+            equilibrating_n: c.equilibrating_n,
             k_n: c.k_n,
-            theta_before_rad: [c.theta_before_rad[0], c.theta_before_rad[1]],
-            theta_rad: [c.theta_rad[0], c.theta_rad[1]],
+            theta_before_rad: c.theta_before_rad,
+            theta_rad: c.theta_rad,
             grip_status: c.grip_status,
             k_source: c.k_source,
             force_limited: c.force_limited,
@@ -388,7 +386,7 @@ impl CommandHold {
     /// The link refused a command while waiting: counted by reason, never applied.
     ///
     /// # Errors
-    /// [`HoldError::Protocol`] for a protocol version mismatch.
+    /// [`HoldError::Protocol`] for a protocol version or finger count mismatch.
     pub fn on_refused(&mut self, e: &DecodeError) -> Result<WaitStep, HoldError> {
         let reason = Refusal::from_decode(e).ok_or(HoldError::Protocol(*e))?;
         if let Some(n) = self.counters.refused.get_mut(reason as usize) {
@@ -777,6 +775,48 @@ mod tests {
         assert!(HoldError::Protocol(e)
             .to_string()
             .contains("protocol version mismatch: this build speaks 1, peer sent 7"));
+    }
+
+    #[test]
+    fn a_command_for_another_finger_count_ends_the_run_naming_both_counts() {
+        let mut sut = CommandHold::new(cfg(TimingMode::Lockstep));
+        // What the link reports for a two-finger command to a three-contact plant.
+        let mut c = CommandSample::new(0, 2);
+        c.forces_n[..4].copy_from_slice(&[1.0, 2.0, 3.0, 4.0]);
+        let e = c.check_count(3).unwrap_err();
+        assert_eq!(sut.on_refused(&e), Err(HoldError::Protocol(e)));
+        assert_eq!(sut.counters.refused_total(), 0);
+        let text = HoldError::Protocol(e).to_string();
+        assert!(
+            text.contains("this side's scenario has 3 contacts, peer sent n_fingers = 2"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn a_three_finger_command_reaches_the_actuators_with_every_finger() {
+        let mut sut = CommandHold::new(cfg(TimingMode::Lockstep));
+        let mut c = CommandSample::new(0, 3);
+        c.forces_n[..6].copy_from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        c.equilibrating_n[..6].copy_from_slice(&[0.5, 1.0, 1.5, 2.0, 2.5, 3.0]);
+        c.theta_rad[..3].copy_from_slice(&[0.1, 0.2, 0.3]);
+        c.validate().unwrap();
+        let d = period(&mut sut, 0, &[c]);
+        assert!(!d.late);
+        assert_eq!(d.command.forces_n, c.forces_n);
+        assert_eq!(d.command.equilibrating_n[4..6], [2.5, 3.0]);
+        assert_eq!(d.command.theta_rad, [0.1, 0.2, 0.3, 0.0, 0.0, 0.0]);
+        // A release on timeout lets go of every finger.
+        let mut sut = CommandHold::new(HoldConfig {
+            on_command_timeout: TimeoutAction::Release,
+            ..cfg(TimingMode::Lockstep)
+        });
+        period(&mut sut, 0, &[c]);
+        let held: Vec<_> = (1..=3)
+            .map(|seq| period(&mut sut, seq, &[]).command)
+            .collect();
+        assert_eq!(held[0].forces_n, c.forces_n);
+        assert_eq!(held[2].forces_n, [0.0; 12]);
     }
 
     #[test]
