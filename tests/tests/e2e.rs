@@ -417,3 +417,26 @@ fn antipodal_scenario_runs_the_least_squeeze_end_to_end() {
     assert!(u.pulling_periods > 0, "{u:#?}");
     assert_eq!(sum.figures.len(), 12);
 }
+
+#[test]
+fn the_pil_bridge_refuses_a_scenario_of_other_than_two_fingers_at_start() {
+    // The processor-in-the-loop firmware runs the two-finger controller: grasp-bridge refuses
+    // the tripod before it opens anything (no firmware, no link needed).
+    let mut cmd = Command::new(bin("grasp-bridge"));
+    cmd.arg(root().join("scenarios/tripod.toml")).args([
+        "--run-id",
+        "never-started",
+        "--serial",
+        "/nonexistent/grasp-bridge.sock",
+    ]);
+    let o = Guard::spawn("grasp-bridge", cmd).wait(Duration::from_secs(20));
+    assert_eq!(o.status.code(), Some(2), "{}", describe(o.status, &o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(
+            "contacts: scenario 'tripod' has 3 contacts; the processor-in-the-loop firmware runs \
+             two fingers"
+        ),
+        "{err}"
+    );
+}
