@@ -572,7 +572,7 @@ pub fn markdown(r: &Value) -> String {
     let _ = writeln!(s, "\n## IPC round trip on 2 cores\n");
     let _ = writeln!(
         s,
-        "The plant (this process, cpu {}) sends an 80-byte sensor sample and waits for the 128-byte \
+        "The plant (this process, cpu {}) sends an 80-byte sensor sample and waits for the 328-byte \
          command (peer on cpu {}); {} timed round trips per case after {} untimed, back to back, \
          HDR histogram. µs.\n",
         num(&ipc["cpus"]["plant"]),

@@ -138,7 +138,7 @@ fn run(a: &Args) -> Result<(), BenchError> {
         .map_err(BenchError::io_path("writing", &json_path))?;
     let curves = report::curves(&r["ipc"]);
     let title = format!(
-        "IPC round trip, 80 B request / 128 B reply, 2 pinned cores ({}, {})",
+        "IPC round trip, 80 B request / 328 B reply, 2 pinned cores ({}, {})",
         r["machine"]["cpu_model"].as_str().unwrap_or("?"),
         r["date"].as_str().unwrap_or("?")
     );

@@ -1,6 +1,6 @@
 //! `ipc-latency`: round trips between two processes pinned to two cores.
 //!
-//! This process plays the plant: it sends an 80-byte sensor sample and waits for the 128-byte
+//! This process plays the plant: it sends an 80-byte sensor sample and waits for the 328-byte
 //! command that answers it, timing each round trip with the monotonic clock into an HDR
 //! histogram. The peer is, in turn:
 //!
