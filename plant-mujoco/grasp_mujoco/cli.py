@@ -30,7 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="plant-mujoco",
         description=(
-            "The grasped object and two fingertips simulated by MuJoCo, closing the loop with "
+            "The grasped object and its 2 to 6 fingertips simulated by MuJoCo, closing the loop "
+            "with "
             "rt-loop over the grasp protocol (PROTOCOL.md): publishes a sensor sample each "
             "control period and applies the command that answers it. touching, slipping, slip "
             "events and contact losses come from MuJoCo's contacts."

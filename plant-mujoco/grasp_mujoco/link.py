@@ -4,7 +4,8 @@ Publishes :class:`~grasp_mujoco.protocol.SensorSample` on ``grasp/<run_id>/senso
 :class:`~grasp_mujoco.protocol.CommandSample` on ``grasp/<run_id>/command``, notifies
 ``grasp/<run_id>/sensor_event`` after every send and (in the event wait mode) listens on
 ``grasp/<run_id>/command_event``. Services are opened or created with exactly the settings of
-ipc/src/link.rs, so either side may start first.
+ipc/src/link.rs, so either side may start first; ``GRASP_IPC_TOPOLOGY=tunnel`` gives them the
+port limits of grasp-ipc's tunnel topology (the peer behind an iceoryx2 link tunnel).
 """
 
 from __future__ import annotations
@@ -110,11 +111,22 @@ def _has_dead_foreign_node(service: Any, own: Any) -> bool:
 class PlantLink:
     """The plant side: publishes sensor samples, subscribes commands."""
 
-    def __init__(self, run_id: str, wait: WaitMode) -> None:
+    def __init__(self, run_id: str, wait: WaitMode, n_fingers: int) -> None:
+        """Opens the plant's end of run ``run_id``; commands for another number of fingers than
+        ``n_fingers`` (the scenario's contacts) are refused."""
         validate_run_id(run_id)
+        if not p.MIN_FINGERS <= n_fingers <= p.MAX_FINGERS:
+            raise LinkError(
+                f"a plant has {p.MIN_FINGERS} to {p.MAX_FINGERS} fingers, not {n_fingers}"
+            )
         self.run_id = run_id
+        self.n_fingers = n_fingers
         self.wait = wait
         self.version_override = version_override_from_env()
+        try:
+            self.topology = p.Topology.from_env()
+        except ValueError as e:
+            raise LinkError(str(e)) from None
         self.peer_seen = False
         cleanup_dead_nodes()
         self.node = (
@@ -146,12 +158,13 @@ class PlantLink:
         return iox2.ServiceName.new(f"grasp/{self.run_id}/{topic}")
 
     def _pubsub(self, topic: str, payload: type[ctypes.Structure], buffer: int) -> Any:
+        writers, readers, nodes = self.topology.limits()
         return (
             self.node.service_builder(self._name(topic))
             .publish_subscribe(payload)
-            .max_publishers(p.MAX_WRITERS)
-            .max_subscribers(p.MAX_READERS)
-            .max_nodes(p.MAX_NODES)
+            .max_publishers(writers)
+            .max_subscribers(readers)
+            .max_nodes(nodes)
             .history_size(p.HISTORY_SIZE)
             .subscriber_max_buffer_size(buffer)
             .subscriber_max_borrowed_samples(p.SUBSCRIBER_MAX_BORROWED_SAMPLES)
@@ -160,12 +173,13 @@ class PlantLink:
         )
 
     def _event(self, topic: str) -> Any:
+        writers, readers, nodes = self.topology.limits()
         return (
             self.node.service_builder(self._name(topic))
             .event()
-            .max_notifiers(p.MAX_WRITERS)
-            .max_listeners(p.MAX_READERS)
-            .max_nodes(p.MAX_NODES)
+            .max_notifiers(writers)
+            .max_listeners(readers)
+            .max_nodes(nodes)
             .event_id_max_value(p.EVENT_ID_MAX)
             .disable_notifier_created_event()
             .notifier_dropped_event(iox2.EventId.new(p.PEER_LEFT_EVENT))
@@ -180,7 +194,11 @@ class PlantLink:
         return p.PROTOCOL_VERSION if self.version_override is None else self.version_override
 
     def close(self) -> None:
-        """Releases the ports (writer first), the services, then the node."""
+        """Releases the ports (writer first), the services, then the node. Under the tunnel
+        topology the ports stay for :data:`~grasp_mujoco.protocol.TUNNEL_LINGER_S` first, so the
+        tunnel forwards what is still on the services (as grasp-ipc's links do)."""
+        if self.topology.linger_s > 0.0 and getattr(self, "publisher", None) is not None:
+            time.sleep(self.topology.linger_s)
         for name in (
             "publisher",
             "subscriber",
@@ -263,7 +281,7 @@ class PlantLink:
         value = p.CommandSample.from_buffer_copy(sample.payload().contents)
         sample.delete()
         try:
-            p.validate_command(value)
+            p.validate_command(value, self.n_fingers)
         except p.DecodeError as e:
             raise Refused(e) from None
         return value

@@ -1,4 +1,5 @@
-"""The MJCF model of a scenario: the planar object in its springs, two faces, two fingertips.
+"""The MJCF model of a scenario: the planar object in its springs, one face and one fingertip per
+contact (2 to 6).
 
 * The object is one body with three joints, slide x, slide y and hinge phi about z, in that order
   (so ``qpos`` is the scenario's ``[x, y, phi]`` of the centre of mass). Each joint carries its
@@ -110,7 +111,7 @@ def mjcf(s: Scenario, o: PhysicsOptions) -> str:
             'contype="1" conaffinity="1" rgba="0.8 0.6 0.3 1"/>'
         )
     fingers = []
-    for i in range(2):
+    for i in range(s.n_contacts):
         px, py = fingertip_start(s, o, i)
         fingers.append(
             f'    <body name="finger{i + 1}" pos="{_f(px)} {_f(py)} 0">\n'
@@ -123,6 +124,12 @@ def mjcf(s: Scenario, o: PhysicsOptions) -> str:
         )
     x0, vx0, y0, vy0, phi0, w0 = s.initial_state
     del x0, vx0, y0, vy0, phi0, w0  # the initial state is set on mjData (see plant.py)
+    motors = [
+        f'    <motor name="f{i + 1}{a}" joint="finger{i + 1}_{a}"/>'
+        for i in range(s.n_contacts)
+        for a in ("x", "y")
+    ]
+    motor_xml = "\n".join(motors)
     face_xml = "\n".join(faces)
     finger_xml = "\n".join(fingers)
     return f"""<mujoco model="grasp-{s.name}">
@@ -144,10 +151,7 @@ def mjcf(s: Scenario, o: PhysicsOptions) -> str:
 {finger_xml}
   </worldbody>
   <actuator>
-    <motor name="f1x" joint="finger1_x"/>
-    <motor name="f1y" joint="finger1_y"/>
-    <motor name="f2x" joint="finger2_x"/>
-    <motor name="f2y" joint="finger2_y"/>
+{motor_xml}
   </actuator>
 </mujoco>
 """

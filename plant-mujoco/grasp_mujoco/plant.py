@@ -48,9 +48,15 @@ FOLLOW_HZ = 200.0
 class Counters:
     """Cumulative event counters per contact (as plant-sim's ``EventCounters``)."""
 
-    slip_events: list[int] = field(default_factory=lambda: [0, 0])
-    contact_losses: list[int] = field(default_factory=lambda: [0, 0])
-    saturations: list[int] = field(default_factory=lambda: [0, 0])
+    n: int = 2
+    """Number of contacts."""
+    slip_events: list[int] = field(default_factory=list)
+    contact_losses: list[int] = field(default_factory=list)
+    saturations: list[int] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        for counts in (self.slip_events, self.contact_losses, self.saturations):
+            counts.extend([0] * (self.n - len(counts)))
 
 
 @dataclass
@@ -58,7 +64,8 @@ class StepReport:
     """What happened during one control period."""
 
     applied_n: list[float]
-    """Mean contact force on the object over the period, base frame, [f1x, f1y, f2x, f2y], N."""
+    """Mean contact force on the object over the period, base frame, [f1x, f1y, f2x, f2y, ...],
+    N (two entries per contact)."""
     touching: list[bool]
     """The contact touched at every step of the period."""
     slipping: list[bool]
@@ -94,14 +101,16 @@ class MujocoPlant:
         m = self.model
         self._qpos_obj = [m.jnt_qposadr[m.joint(n).id] for n in ("x", "y", "phi")]
         self._qvel_obj = [m.jnt_dofadr[m.joint(n).id] for n in ("x", "y", "phi")]
-        self._tip_geom = [m.geom(f"tip{i + 1}").id for i in range(2)]
+        k = self.n = s.n_contacts
+        self._tip_geom = [m.geom(f"tip{i + 1}").id for i in range(k)]
+        self._finger_of_geom = {g: i for i, g in enumerate(self._tip_geom)}
         self._object_body = m.body("object").id
-        self._finger_body = [m.body(f"finger{i + 1}").id for i in range(2)]
+        self._finger_body = [m.body(f"finger{i + 1}").id for i in range(k)]
         self._finger_dof = [
-            [m.jnt_dofadr[m.joint(f"finger{i + 1}_{a}").id] for a in ("x", "y")] for i in range(2)
+            [m.jnt_dofadr[m.joint(f"finger{i + 1}_{a}").id] for a in ("x", "y")] for i in range(k)
         ]
         self._finger_qpos = [
-            [m.jnt_qposadr[m.joint(f"finger{i + 1}_{a}").id] for a in ("x", "y")] for i in range(2)
+            [m.jnt_qposadr[m.joint(f"finger{i + 1}_{a}").id] for a in ("x", "y")] for i in range(k)
         ]
         self._tip_qpos0 = [
             (float(m.body_pos[b][0]), float(m.body_pos[b][1])) for b in self._finger_body
@@ -114,8 +123,8 @@ class MujocoPlant:
             d.qvel[adr] = v
         mujoco.mj_forward(m, d)
         self.time_s = 0.0
-        self.touching = [True, True]
-        self.counters = Counters()
+        self.touching = [True] * k
+        self.counters = Counters(k)
         self._force6 = np.zeros(6)
         self._kp = (2.0 * math.pi * FOLLOW_HZ) ** 2
         self._kd = 2.0 * (2.0 * math.pi * FOLLOW_HZ)
@@ -203,10 +212,11 @@ class MujocoPlant:
         """Per fingertip: touching, force on the object (base frame), friction angle (deg) and
         tangential slip speed (m/s), from MuJoCo's contacts after a step."""
         m, d = self.model, self.data
-        touching = [False, False]
-        force = [[0.0, 0.0], [0.0, 0.0]]
-        ratio = [0.0, 0.0]
-        slip = [0.0, 0.0]
+        n = self.n
+        touching = [False] * n
+        force = [[0.0, 0.0] for _ in range(n)]
+        ratio = [0.0] * n
+        slip = [0.0] * n
         ncon = d.ncon
         if ncon == 0:
             return touching, force, ratio, slip
@@ -218,12 +228,13 @@ class MujocoPlant:
         frames = con.frame.tolist()
         positions = con.pos.tolist()
         f6 = self._force6
+        finger_of = self._finger_of_geom
         for k in range(ncon):
             g1, g2 = geoms[k]
-            if g1 == self._tip_geom[0] or g1 == self._tip_geom[1]:
-                i, sign = (0 if g1 == self._tip_geom[0] else 1), 1.0
-            elif g2 == self._tip_geom[0] or g2 == self._tip_geom[1]:
-                i, sign = (0 if g2 == self._tip_geom[0] else 1), -1.0
+            if g1 in finger_of:
+                i, sign = finger_of[g1], 1.0
+            elif g2 in finger_of:
+                i, sign = finger_of[g2], -1.0
             else:
                 continue
             mujoco.mj_contactForce(m, d, k, f6)
@@ -248,33 +259,35 @@ class MujocoPlant:
         return touching, force, ratio, slip
 
     def step(self, command_n: list[float], period_s: float) -> StepReport:
-        """Advances one control period holding ``command_n`` = [f1x, f1y, f2x, f2y] (N)."""
+        """Advances one control period holding ``command_n`` = [f1x, f1y, f2x, f2y, ...] (N, two
+        entries per contact; entries beyond them are ignored)."""
         s, o = self.scenario, self.options
         m, d = self.model, self.data
+        k = self.n
         n_steps = o.substeps(period_s)
         limited = []
-        saturated = [False, False]
-        for i in range(2):
+        saturated = [False] * k
+        for i in range(k):
             f = command_n[2 * i], command_n[2 * i + 1]
             if not (math.isfinite(f[0]) and math.isfinite(f[1])):
                 f = (0.0, 0.0)  # a finger told nonsense lets go (plant-sim's rule)
             f, sat = limit_force(f, s.actuator_limit_n)
             limited.append(f)
             saturated[i] = sat
-        mean = [0.0, 0.0, 0.0, 0.0]
-        touching_all = [True, True]
-        slip_any = [False, False]
-        ratio_max = [0.0, 0.0]
-        slip_max = [0.0, 0.0]
+        mean = [0.0] * (2 * k)
+        touching_all = [True] * k
+        slip_any = [False] * k
+        ratio_max = [0.0] * k
+        slip_max = [0.0] * k
         slip_ratio = s.mu * (1.0 - SLIP_FORCE_MARGIN)
         normals = [c.normal for c in s.contacts]
         iphi = self._qpos_obj[2]
-        ctrl = [0.0, 0.0, 0.0, 0.0]
+        ctrl = [0.0] * (2 * k)
         q = d.qpos.tolist()
         v = d.qvel.tolist()
         for _ in range(n_steps):
             cs = (math.cos(q[iphi]), math.sin(q[iphi]))
-            for i in range(2):
+            for i in range(k):
                 f = limited[i]
                 nx, ny = normals[i]
                 pushes = f[0] * (cs[0] * nx - cs[1] * ny) + f[1] * (cs[1] * nx + cs[0] * ny) > 0.0
@@ -292,7 +305,7 @@ class MujocoPlant:
             v = d.qvel.tolist()
             cs = (math.cos(q[iphi]), math.sin(q[iphi]))
             touching, force, ratio, slip = self._contacts(q, v, cs)
-            for i in range(2):
+            for i in range(k):
                 if self.touching[i] and not touching[i]:
                     self.counters.contact_losses[i] += 1
                 self.touching[i] = touching[i]
@@ -304,7 +317,7 @@ class MujocoPlant:
                     ratio_max[i] = max(ratio_max[i], ratio[i])
                 mean[2 * i] += force[i][0] / n_steps
                 mean[2 * i + 1] += force[i][1] / n_steps
-        for i in range(2):
+        for i in range(k):
             if slip_any[i]:
                 self.counters.slip_events[i] += 1
             if saturated[i]:

@@ -10,15 +10,22 @@ types, so the two cannot drift apart unnoticed.
 from __future__ import annotations
 
 import ctypes
+import enum
 import json
 import math
+import os
 import struct
+from collections.abc import Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 """Version of the wire protocol spoken here (``grasp_ipc::PROTOCOL_VERSION``)."""
+
+MIN_FINGERS = 2
+MAX_FINGERS = 6
+"""Contacts (fingers) a sample may carry: 2 to 6 (``grasp_ipc::MAX_FINGERS``)."""
 
 ICEORYX2_VERSION = "0.10.0"
 """The exact iceoryx2 version of the contract (Rust crate and Python binding)."""
@@ -29,11 +36,15 @@ MAGIC = int.from_bytes(b"GRSP", "little")
 KIND_SENSOR = 1
 KIND_COMMAND = 2
 
-CONTACT1_TOUCHING = 1 << 0
-CONTACT2_TOUCHING = 1 << 1
-CONTACT1_SLIPPING = 1 << 2
-CONTACT2_SLIPPING = 1 << 3
-END_OF_RUN = 1 << 8
+TOUCHING_SHIFT = 0
+"""``contact_flags`` bit ``TOUCHING_SHIFT + i``: contact ``i + 1`` touching."""
+SLIPPING_SHIFT = 8
+"""``contact_flags`` bit ``SLIPPING_SHIFT + i``: contact ``i + 1`` slipped in the last period."""
+TOUCHING: tuple[int, ...] = tuple(1 << (TOUCHING_SHIFT + i) for i in range(MAX_FINGERS))
+"""The touching bit of contact ``i + 1`` at index ``i``."""
+SLIPPING: tuple[int, ...] = tuple(1 << (SLIPPING_SHIFT + i) for i in range(MAX_FINGERS))
+"""The slipping bit of contact ``i + 1`` at index ``i``."""
+END_OF_RUN = 1 << 16
 SAFE_HOLD_FLAG = 1 << 0
 
 VERSION_OVERRIDE_ENV = "GRASP_PROTOCOL_VERSION_OVERRIDE"
@@ -53,6 +64,51 @@ PEER_LEFT_EVENT = 2
 PEER_DEAD_EVENT = 3
 EVENT_ID_MAX = 3
 MAX_RUN_ID_LEN = 64
+
+TOPOLOGY_ENV = "GRASP_IPC_TOPOLOGY"
+"""Selects the :class:`Topology` when a link opens: unset or ``one-host``, or ``tunnel``."""
+# The port limits of the tunnel topology, as ipc/src/link.rs has them (TUNNEL_MAX_WRITERS,
+# TUNNEL_MAX_READERS, TUNNEL_MAX_NODES, TUNNEL_LINGER); checked against protocol-layout.json when
+# it lists them (check_layout).
+TUNNEL_MAX_WRITERS = 2
+TUNNEL_MAX_READERS = 2
+TUNNEL_MAX_NODES = 2
+TUNNEL_LINGER_S = 1.0
+"""How long a link under the tunnel topology keeps its ports when closed, so the tunnel forwards
+what is still on the services (the end-of-run sample)."""
+
+
+class Topology(enum.Enum):
+    """Who else is on a run's services, which sets their port limits (``grasp_ipc::Topology``)."""
+
+    ONE_HOST = "one-host"
+    """Both processes on one machine: one writer, one reader and two nodes per service."""
+    TUNNEL = "tunnel"
+    """The peer is behind an iceoryx2 link tunnel, which holds a writer and a reader of its own
+    on every service: two writers, two readers and two nodes per service."""
+
+    @staticmethod
+    def from_env(environ: Mapping[str, str] | None = None) -> Topology:
+        """Reads :data:`TOPOLOGY_ENV` (unset: ONE_HOST); another value raises ValueError."""
+        raw = (os.environ if environ is None else environ).get(TOPOLOGY_ENV)
+        if raw is None:
+            return Topology.ONE_HOST
+        for t in Topology:
+            if t.value == raw.strip():
+                return t
+        raise ValueError(f"invalid {TOPOLOGY_ENV} value {raw!r}: expected one-host or tunnel")
+
+    def limits(self) -> tuple[int, int, int]:
+        """Writer ports, reader ports and nodes admitted on every service."""
+        if self is Topology.TUNNEL:
+            return (TUNNEL_MAX_WRITERS, TUNNEL_MAX_READERS, TUNNEL_MAX_NODES)
+        return (MAX_WRITERS, MAX_READERS, MAX_NODES)
+
+    @property
+    def linger_s(self) -> float:
+        """How long a closing link keeps its ports."""
+        return TUNNEL_LINGER_S if self is Topology.TUNNEL else 0.0
+
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 LAYOUT_FILE = REPO_ROOT / "ipc" / "protocol-layout.json"
@@ -81,7 +137,8 @@ class SensorSample(ctypes.Structure):
         ("time_ns", ctypes.c_uint64),
         ("state", ctypes.c_double * 6),
         ("contact_flags", ctypes.c_uint32),
-        ("_pad", ctypes.c_uint32),
+        ("n_contacts", ctypes.c_uint8),
+        ("_pad", ctypes.c_uint8 * 3),
     ]
 
     @staticmethod
@@ -95,16 +152,18 @@ class CommandSample(ctypes.Structure):
     _fields_ = [
         ("header", Header),
         ("seq", ctypes.c_uint64),
-        ("forces_n", ctypes.c_double * 4),
-        ("equilibrating_n", ctypes.c_double * 4),
+        ("forces_n", ctypes.c_double * (2 * MAX_FINGERS)),
+        ("equilibrating_n", ctypes.c_double * (2 * MAX_FINGERS)),
         ("k_n", ctypes.c_double),
-        ("theta_before_rad", ctypes.c_double * 2),
-        ("theta_rad", ctypes.c_double * 2),
+        ("theta_before_rad", ctypes.c_double * MAX_FINGERS),
+        ("theta_rad", ctypes.c_double * MAX_FINGERS),
         ("grip_status", ctypes.c_uint8),
         ("k_source", ctypes.c_uint8),
         ("force_limited", ctypes.c_uint8),
         ("flags", ctypes.c_uint8),
         ("compute_ns", ctypes.c_uint32),
+        ("n_fingers", ctypes.c_uint8),
+        ("_pad", ctypes.c_uint8 * 7),
     ]
 
     @staticmethod
@@ -112,15 +171,33 @@ class CommandSample(ctypes.Structure):
         return "grasp_ipc::CommandSample"
 
 
-_SENSOR = struct.Struct("<IHHQQ6dII")
-"""The bytes of a SensorSample: header, seq, time_ns, state, contact_flags, _pad."""
+_SENSOR = struct.Struct("<IHHQQ6dIB3x")
+"""The bytes of a SensorSample: header, seq, time_ns, state, contact_flags, n_contacts, _pad."""
+
+
+def contact_flags(touching: Sequence[bool], slipping: Sequence[bool]) -> int:
+    """The ``contact_flags`` of a sensor sample for contacts 1, 2, ... (one entry each)."""
+    f = 0
+    for i, t in enumerate(touching):
+        if t:
+            f |= TOUCHING[i]
+    for i, s in enumerate(slipping):
+        if s:
+            f |= SLIPPING[i]
+    return f
 
 
 def sensor_sample(
-    seq: int, time_ns: int, state: list[float], contact_flags: int, version: int
+    seq: int,
+    time_ns: int,
+    state: Sequence[float],
+    contact_flags: int,
+    version: int,
+    n_contacts: int,
 ) -> SensorSample:
-    """A sensor sample with a filled header (``version`` normally :data:`PROTOCOL_VERSION`)."""
-    raw = _SENSOR.pack(MAGIC, version, KIND_SENSOR, seq, time_ns, *state, contact_flags, 0)
+    """A sensor sample with a filled header (``version`` normally :data:`PROTOCOL_VERSION`)
+    from a plant of ``n_contacts`` contacts."""
+    raw = _SENSOR.pack(MAGIC, version, KIND_SENSOR, seq, time_ns, *state, contact_flags, n_contacts)
     return SensorSample.from_buffer_copy(raw)
 
 
@@ -149,14 +226,64 @@ class WrongKind(DecodeError):
 
 
 class NonFinite(DecodeError):
-    """A float field holds NaN or an infinity."""
+    """A float field in use holds NaN or an infinity."""
 
     reason = "non_finite"
 
 
+class BadCount(DecodeError):
+    """The sample's count of fingers (contacts) is outside 2 to 6."""
+
+    reason = "bad_count"
+
+    def __init__(self, field: str, found: int) -> None:
+        super().__init__(
+            f"bad count in field {field}: {found} (expected {MIN_FINGERS} to {MAX_FINGERS})"
+        )
+        self.field = field
+        self.found = found
+
+
+class UnusedNotZero(DecodeError):
+    """A slot beyond the sample's count, or padding, is not zero."""
+
+    reason = "unused_not_zero"
+
+    def __init__(self, field: str, index: int) -> None:
+        super().__init__(f"unused entry not zero in field {field}[{index}]")
+        self.field = field
+        self.index = index
+
+
+class CountMismatch(DecodeError):
+    """A valid command for another number of fingers than the scenario's: the run must end,
+    as on a version mismatch."""
+
+    reason = "count_mismatch"
+
+    def __init__(self, found: int, expected: int) -> None:
+        super().__init__(
+            f"finger count mismatch: the command has n_fingers = {found}, this plant's "
+            f"scenario has {expected} contacts"
+        )
+        self.found = found
+        self.expected = expected
+
+
 _HEADER = struct.Struct("<IHH")
-_COMMAND_FLOATS = struct.Struct("<13d")
-"""forces_n, equilibrating_n, k_n, theta_before_rad, theta_rad: 13 f64 from offset 16."""
+_FORCES = 2 * MAX_FINGERS
+_COMMAND_FLOATS = struct.Struct(f"<{2 * _FORCES + 1 + 2 * MAX_FINGERS}d")
+"""forces_n, equilibrating_n, k_n, theta_before_rad, theta_rad: 37 f64 from offset 16."""
+_COMMAND_TAIL = struct.Struct("<B7B")
+"""n_fingers and _pad, from offset 320."""
+_FLOAT_FIELDS: tuple[tuple[str, int, int], ...] = (
+    ("forces_n", 0, _FORCES),
+    ("equilibrating_n", _FORCES, _FORCES),
+    ("k_n", 2 * _FORCES, 1),
+    ("theta_before_rad", 2 * _FORCES + 1, MAX_FINGERS),
+    ("theta_rad", 2 * _FORCES + 1 + MAX_FINGERS, MAX_FINGERS),
+)
+"""Each float field: name, first index in :data:`_COMMAND_FLOATS`, length."""
 
 
 def _check_header(magic: int, version: int, kind: int, expected_kind: int) -> None:
@@ -164,7 +291,7 @@ def _check_header(magic: int, version: int, kind: int, expected_kind: int) -> No
         raise BadMagic(f"bad magic number {magic:#010x} (expected {MAGIC:#010x})")
     if version != PROTOCOL_VERSION:
         raise VersionMismatch(
-            f"protocol version mismatch: this plant speaks {PROTOCOL_VERSION}, peer sent {version}"
+            f"protocol version mismatch: this build speaks {PROTOCOL_VERSION}, peer sent {version}"
         )
     if kind != expected_kind:
         raise WrongKind(f"wrong sample kind: expected {expected_kind}, found {kind}")
@@ -175,20 +302,48 @@ def validate_header(h: Header, expected_kind: int) -> None:
     _check_header(h.magic, h.version, h.kind, expected_kind)
 
 
-def validate_command(c: CommandSample) -> None:
-    """Checks the header and that every float is finite, as ``CommandSample::validate``."""
+def _used(field: str, n: int) -> int:
+    """Entries of a float field in use for ``n`` fingers."""
+    if field in ("forces_n", "equilibrating_n"):
+        return 2 * n
+    if field == "k_n":
+        return 1
+    return n
+
+
+def validate_command(c: CommandSample, expected_fingers: int | None = None) -> None:
+    """Checks a command as ``CommandSample::validate``: the header, ``n_fingers`` in 2 to 6,
+    every float in use finite, every unused slot and the padding zero; then, when
+    ``expected_fingers`` is given, that the command is for that many fingers."""
     magic, version, kind = _HEADER.unpack_from(c, 0)
     _check_header(magic, version, kind, KIND_COMMAND)
+    n, *pad = _COMMAND_TAIL.unpack_from(c, CommandSample.n_fingers.offset)
+    if not MIN_FINGERS <= n <= MAX_FINGERS:
+        raise BadCount("n_fingers", n)
+    floats = _COMMAND_FLOATS.unpack_from(c, CommandSample.forces_n.offset)
+    used: list[float] = []
+    unused: list[float] = []
+    for name, start, length in _FLOAT_FIELDS:
+        k = _used(name, n)
+        used += floats[start : start + k]
+        unused += floats[start + k : start + length]
     # A finite sum has no NaN or infinity in it (either makes the sum non-finite); only a sum
     # that is not finite needs the field-by-field look (which also accepts a mere overflow).
-    if math.isfinite(sum(_COMMAND_FLOATS.unpack_from(c, 16))):
-        return
-    for name in ("forces_n", "equilibrating_n", "theta_before_rad", "theta_rad"):
-        for i, v in enumerate(getattr(c, name)):
-            if not math.isfinite(v):
-                raise NonFinite(f"non-finite value in field {name}[{i}]")
-    if not math.isfinite(c.k_n):
-        raise NonFinite("non-finite value in field k_n[0]")
+    if not math.isfinite(sum(used)):
+        for name, start, _ in _FLOAT_FIELDS:
+            for i in range(_used(name, n)):
+                if not math.isfinite(floats[start + i]):
+                    raise NonFinite(f"non-finite value in field {name}[{i}]")
+    if any(v != 0.0 for v in unused) or any(pad):
+        for name, start, length in _FLOAT_FIELDS:
+            for i in range(_used(name, n), length):
+                if floats[start + i] != 0.0:
+                    raise UnusedNotZero(name, i)
+        for i, b in enumerate(pad):
+            if b != 0:
+                raise UnusedNotZero("_pad", i)
+    if expected_fingers is not None and n != expected_fingers:
+        raise CountMismatch(n, expected_fingers)
 
 
 _SCALARS: dict[str, type[Any]] = {
@@ -247,16 +402,12 @@ def check_layout(layout: dict[str, Any]) -> list[str]:
     expect("kinds.command", KIND_COMMAND, layout["kinds"]["command"])
     expect("version_override_env", VERSION_OVERRIDE_ENV, layout["version_override_env"])
     expect("run_id.max_len", MAX_RUN_ID_LEN, layout["run_id"]["max_len"])
-    flags = {
-        "contact1_touching": CONTACT1_TOUCHING,
-        "contact2_touching": CONTACT2_TOUCHING,
-        "contact1_slipping": CONTACT1_SLIPPING,
-        "contact2_slipping": CONTACT2_SLIPPING,
-        "end_of_run": END_OF_RUN,
-    }
+    flags = {f"contact{i + 1}_touching": bit for i, bit in enumerate(TOUCHING)}
+    flags |= {f"contact{i + 1}_slipping": bit for i, bit in enumerate(SLIPPING)}
+    flags["end_of_run"] = END_OF_RUN
     expect("contact_flags", flags, layout["contact_flags"])
     expect("command_flags.safe_hold", SAFE_HOLD_FLAG, layout["command_flags"]["safe_hold"])
-    constants = {
+    constants: dict[str, int] = {
         "max_writers": MAX_WRITERS,
         "max_readers": MAX_READERS,
         "max_nodes": MAX_NODES,
@@ -269,7 +420,18 @@ def check_layout(layout: dict[str, Any]) -> list[str]:
         "peer_dead_event": PEER_DEAD_EVENT,
         "event_id_max_value": EVENT_ID_MAX,
     }
+    # Listed in the layout by later versions of it; checked when they are there.
+    optional = {
+        "max_fingers": MAX_FINGERS,
+        "tunnel_max_writers": TUNNEL_MAX_WRITERS,
+        "tunnel_max_readers": TUNNEL_MAX_READERS,
+        "tunnel_max_nodes": TUNNEL_MAX_NODES,
+        "tunnel_linger_ms": round(TUNNEL_LINGER_S * 1000),
+    }
+    constants |= {k: v for k, v in optional.items() if k in layout["constants"]}
     expect("constants", constants, layout["constants"])
+    if "topology_env" in layout:
+        expect("topology_env", TOPOLOGY_ENV, layout["topology_env"])
     expect("types", sorted(_STRUCTS), sorted(layout["types"]))
     for type_name, spec in layout["types"].items():
         struct: Any = _STRUCTS.get(type_name)

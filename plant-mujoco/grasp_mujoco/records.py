@@ -12,11 +12,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .protocol import REPO_ROOT
+from .protocol import MAX_FINGERS, REPO_ROOT
 
 SCHEMA_FILE = REPO_ROOT / "records" / "record-schema.json"
 
-TRAJECTORY_COLUMNS: tuple[str, ...] = (
+_FIRST_TWO: tuple[str, ...] = (
     "t_s",
     "x_m",
     "vx_m_s",
@@ -50,12 +50,97 @@ TRAJECTORY_COLUMNS: tuple[str, ...] = (
     "applied2y_n",
     "late",
 )
-"""The columns of trajectory.csv, in order (the fields of ``TrajectoryRow``)."""
+
+
+def _finger_columns(i: int) -> tuple[str, ...]:
+    """The ten columns of finger ``i`` >= 3, after ``late`` (protocol v2)."""
+    return (
+        f"f{i}x_n",
+        f"f{i}y_n",
+        f"fe{i}x_n",
+        f"fe{i}y_n",
+        f"theta{i}_before_deg",
+        f"theta{i}_deg",
+        f"touching{i}",
+        f"slipping{i}",
+        f"applied{i}x_n",
+        f"applied{i}y_n",
+    )
+
+
+TRAJECTORY_COLUMNS: tuple[str, ...] = _FIRST_TWO + tuple(
+    c for i in range(3, MAX_FINGERS + 1) for c in _finger_columns(i)
+)
+"""The columns of trajectory.csv, in order (the fields of ``TrajectoryRow``): fingers 1 and 2 and
+``late``, then ten for each of fingers 3 to 6, empty when the run has fewer fingers."""
 
 BIT_COLUMNS = frozenset(
-    ("force_limited", "touching1", "touching2", "slipping1", "slipping2", "late")
+    [
+        "force_limited",
+        "late",
+        *(f"{b}{i}" for b in ("touching", "slipping") for i in range(1, MAX_FINGERS + 1)),
+    ]
 )
 INTEGER_COLUMNS = frozenset(("grip_status", "k_source"))
+OPTIONAL_COLUMNS = frozenset(c for i in range(3, MAX_FINGERS + 1) for c in _finger_columns(i))
+"""The columns left empty when the run has fewer fingers than theirs."""
+
+
+def trajectory_row(
+    t_s: float,
+    state: Sequence[float],
+    forces_n: Sequence[float],
+    equilibrating_n: Sequence[float],
+    k_n: float,
+    theta_before_deg: Sequence[float],
+    theta_deg: Sequence[float],
+    grip_status: int,
+    k_source: int,
+    force_limited: int,
+    touching: Sequence[bool],
+    slipping: Sequence[bool],
+    applied_n: Sequence[float],
+    late: bool,
+) -> tuple[Any, ...]:
+    """One row of :data:`TRAJECTORY_COLUMNS` for a run of ``len(touching)`` fingers (the force
+    sequences have two entries per finger at least, the angle ones one); None for the columns of
+    absent fingers."""
+    f, fe, a = forces_n, equilibrating_n, applied_n
+    tb, th = theta_before_deg, theta_deg
+    row: tuple[Any, ...] = (
+        t_s,
+        *state,
+        *f[:4],
+        *fe[:4],
+        k_n,
+        *tb[:2],
+        *th[:2],
+        grip_status,
+        k_source,
+        force_limited,
+        *touching[:2],
+        *slipping[:2],
+        *a[:4],
+        late,
+    )
+    n = len(touching)
+    for i in range(2, MAX_FINGERS):
+        if i < n:
+            row += (
+                f[2 * i],
+                f[2 * i + 1],
+                fe[2 * i],
+                fe[2 * i + 1],
+                tb[i],
+                th[i],
+                touching[i],
+                slipping[i],
+                a[2 * i],
+                a[2 * i + 1],
+            )
+        else:
+            row += (None,) * 10
+    return row
 
 
 class SchemaError(ValueError):
@@ -151,6 +236,10 @@ def quantiles_us(values_ns: Sequence[int]) -> dict[str, float | int]:
 
 
 def _cell(name: str, v: Any) -> str:
+    if v is None:
+        if name not in OPTIONAL_COLUMNS:
+            raise SchemaError(f"trajectory.csv column {name} must not be empty")
+        return ""
     if name in BIT_COLUMNS:
         return "1" if v else "0"
     if name in INTEGER_COLUMNS:

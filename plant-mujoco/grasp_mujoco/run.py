@@ -38,6 +38,7 @@ from .records import (
     check_plant_summary,
     load_schema,
     quantiles_us,
+    trajectory_row,
     write_json,
     write_trajectory,
 )
@@ -190,7 +191,7 @@ class Peer:
             self.events.push("recovered", seq, span)
 
     def refuse(self, e: p.DecodeError) -> None:
-        if isinstance(e, p.VersionMismatch):
+        if isinstance(e, (p.VersionMismatch, p.CountMismatch)):
             raise RunError(f"rejected command from the controller: {e}")
         self.refused[e.reason] = self.refused.get(e.reason, 0) + 1
 
@@ -273,11 +274,11 @@ class Peer:
 class Held:
     """The command fields the trajectory keeps (plant-sim's ``CommandFields``)."""
 
-    forces_n: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
-    equilibrating_n: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    forces_n: tuple[float, ...] = (0.0,) * (2 * p.MAX_FINGERS)
+    equilibrating_n: tuple[float, ...] = (0.0,) * (2 * p.MAX_FINGERS)
     k_n: float = 0.0
-    theta_before_rad: tuple[float, ...] = (0.0, 0.0)
-    theta_rad: tuple[float, ...] = (0.0, 0.0)
+    theta_before_rad: tuple[float, ...] = (0.0,) * p.MAX_FINGERS
+    theta_rad: tuple[float, ...] = (0.0,) * p.MAX_FINGERS
     grip_status: int = 0
     k_source: int = 0
     force_limited: int = 0
@@ -318,20 +319,6 @@ class Outcome:
     """Largest distance of a touching fingertip from its contact point along the face."""
     max_rotation_rad: float
     """Largest rotation of the object from its initial angle."""
-
-
-def flags(touching: list[bool], slipping: list[bool]) -> int:
-    """The contact flags of a sensor sample."""
-    f = 0
-    if touching[0]:
-        f |= p.CONTACT1_TOUCHING
-    if touching[1]:
-        f |= p.CONTACT2_TOUCHING
-    if slipping[0]:
-        f |= p.CONTACT1_SLIPPING
-    if slipping[1]:
-        f |= p.CONTACT2_SLIPPING
-    return f
 
 
 def _sleep_until(deadline_ns: int) -> None:
@@ -384,7 +371,8 @@ def run(cfg: RunConfig, stop: Stop) -> Outcome:
     timeout_periods = s.command_timeout_periods
     liveness_periods = max(s.liveness_check_periods, 1)
     realtime = cfg.mode == "realtime"
-    link = PlantLink(cfg.run_id, cfg.wait)
+    k = s.n_contacts
+    link = PlantLink(cfg.run_id, cfg.wait, k)
     try:
         grant = setup(cfg.cpu, cfg.fifo)
         for r in grant.refusals:
@@ -398,11 +386,11 @@ def run(cfg: RunConfig, stop: Stop) -> Outcome:
         rows: list[tuple[Any, ...]] = []
         late = timeouts = late_run = misses = send_errors = 0
         held = Held()
-        touching = [True, True]
-        slipping = [False, False]
-        angle_max = [0.0, 0.0]
-        slip_max = [0.0, 0.0]
-        along_max = [0.0, 0.0]
+        touching = [True] * k
+        slipping = [False] * k
+        angle_max = [0.0] * k
+        slip_max = [0.0] * k
+        along_max = [0.0] * k
         rotation_max = 0.0
         t0 = time.monotonic_ns() + 5_000_000
         progress_last = [time.monotonic()]
@@ -426,8 +414,9 @@ def run(cfg: RunConfig, stop: Stop) -> Outcome:
                 seq,
                 time.monotonic_ns(),
                 sensor.measure(state),
-                flags(touching, slipping),
+                p.contact_flags(touching, slipping),
                 link.outgoing_version,
+                k,
             )
             if peer.lost:
                 peer.check_back(link, seq)
@@ -483,7 +472,7 @@ def run(cfg: RunConfig, stop: Stop) -> Outcome:
             step_ns.append(time.perf_counter_ns() - start)
             touching = rep.touching
             slipping = rep.slipping
-            for i in range(2):
+            for i in range(k):
                 angle_max[i] = max(angle_max[i], rep.max_friction_angle_deg[i])
                 slip_max[i] = max(slip_max[i], rep.max_slip_speed_m_s[i])
                 if rep.touching[i]:
@@ -491,20 +480,20 @@ def run(cfg: RunConfig, stop: Stop) -> Outcome:
             rotation_max = max(rotation_max, abs(plant.state()[4] - s.initial_state[4]))
             if cfg.record_trajectory:
                 rows.append(
-                    (
+                    trajectory_row(
                         t_s,
-                        *state,
-                        *held.forces_n,
-                        *held.equilibrating_n,
+                        state,
+                        held.forces_n,
+                        held.equilibrating_n,
                         held.k_n,
-                        *(math.degrees(v) for v in held.theta_before_rad),
-                        *(math.degrees(v) for v in held.theta_rad),
+                        [math.degrees(v) for v in held.theta_before_rad[:k]],
+                        [math.degrees(v) for v in held.theta_rad[:k]],
                         held.grip_status,
                         held.k_source,
                         held.force_limited,
-                        *touching,
-                        *slipping,
-                        *rep.applied_n,
+                        touching,
+                        slipping,
+                        rep.applied_n,
                         is_late,
                     )
                 )
@@ -513,7 +502,7 @@ def run(cfg: RunConfig, stop: Stop) -> Outcome:
         if peer.lost:
             raise ControllerGone("the run ended without its controller")
         end = p.sensor_sample(
-            cycles, time.monotonic_ns(), plant.state(), p.END_OF_RUN, link.outgoing_version
+            cycles, time.monotonic_ns(), plant.state(), p.END_OF_RUN, link.outgoing_version, k
         )
         try:
             link.send(end)
@@ -608,7 +597,7 @@ def mujoco_summary(cfg: RunConfig, o: Outcome) -> dict[str, Any]:
         "max_slip_speed_m_s": o.max_slip_speed_m_s,
         "slip_events": c.slip_events,
         "contact_losses": c.contact_losses,
-        "final_tip_depth_mm": [o.plant.tip_on_face(i)[1] * 1e3 for i in range(2)],
+        "final_tip_depth_mm": [o.plant.tip_on_face(i)[1] * 1e3 for i in range(o.plant.n)],
         "max_tip_along_face_mm": [v * 1e3 for v in o.max_tip_along_face_m],
         "max_rotation_rad": o.max_rotation_rad,
         "radius_times_max_rotation_mm": ph.fingertip_radius_m * o.max_rotation_rad * 1e3,

@@ -15,6 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .protocol import MAX_FINGERS as MAX_CONTACTS
+from .protocol import MIN_FINGERS as MIN_CONTACTS
+
 
 class ScenarioError(ValueError):
     """A scenario value the plant needs is missing or out of range (the message names it)."""
@@ -37,8 +40,13 @@ class Scenario:
     inertia_kg_m2: float
     stiffness: tuple[float, float, float]
     rest_pose: tuple[float, float, float]
-    contacts: tuple[Contact, Contact]
+    contacts: tuple[Contact, ...]
+    """2 to 6 contacts, in the file's order (finger i + 1 is ``contacts[i]``)."""
     mu: float
+    grip_policy: str
+    grip_margin_deg: float
+    grip_max_force_n: float
+    """Two contacts: the largest internal force; more: each finger's largest normal force, N."""
     rate_hz: float
     initial_state: tuple[float, ...]
     target: tuple[float, ...]
@@ -51,6 +59,11 @@ class Scenario:
     on_command_timeout: str
     liveness_check_periods: int
     has_faults: bool
+
+    @property
+    def n_contacts(self) -> int:
+        """Number of contacts (fingers)."""
+        return len(self.contacts)
 
     @property
     def period_s(self) -> float:
@@ -105,8 +118,13 @@ def parse(text: str) -> Scenario:
     obj = _get(doc, "object", "")
     env = _get(doc, "environment", "")
     raw_contacts = _get(doc, "contacts", "")
-    if not isinstance(raw_contacts, list) or len(raw_contacts) != 2:
-        raise ScenarioError("contacts: expected exactly 2 contacts")
+    if not isinstance(raw_contacts, list) or not (
+        MIN_CONTACTS <= len(raw_contacts) <= MAX_CONTACTS
+    ):
+        found = len(raw_contacts) if isinstance(raw_contacts, list) else "no list"
+        raise ScenarioError(
+            f"contacts: expected {MIN_CONTACTS} to {MAX_CONTACTS} contacts, found {found}"
+        )
     contacts = []
     for i, c in enumerate(raw_contacts):
         pos = _vector(f"contacts[{i}].position_m", _get(c, "position_m", f"contacts[{i}]."), 2)
@@ -115,8 +133,13 @@ def parse(text: str) -> Scenario:
         if norm == 0.0:
             raise ScenarioError(f"contacts[{i}].normal: must not be zero")
         contacts.append(Contact((pos[0], pos[1]), (nrm[0] / norm, nrm[1] / norm)))
-    if contacts[0].position_m == contacts[1].position_m:
-        raise ScenarioError("contacts: the two contact points coincide")
+    for j, b in enumerate(contacts):
+        for i, a in enumerate(contacts[:j]):
+            if a.position_m == b.position_m:
+                raise ScenarioError(
+                    f"contacts[{j}].position_m: coincides with contacts[{i}]: two fingers at "
+                    "one point"
+                )
     run = _get(doc, "run", "")
     plant = doc.get("plant", {})
     watchdog = doc.get("watchdog", {})
@@ -129,6 +152,13 @@ def parse(text: str) -> Scenario:
     if not isinstance(name, str) or not name:
         raise ScenarioError("name: must be a non-empty string")
     rate = _positive("control.rate_hz", _get(_get(doc, "control", ""), "rate_hz", "control."))
+    grip = _get(doc, "grip", "")
+    policy = _get(grip, "policy", "grip.")
+    if not isinstance(policy, str):
+        raise ScenarioError("grip.policy: must be a string")
+    margin = _finite("grip.margin_deg", _get(grip, "margin_deg", "grip."))
+    if margin < 0.0:
+        raise ScenarioError(f"grip.margin_deg: must be a finite number >= 0 (found {margin!r})")
     timeout_periods = int(plant.get("command_timeout_periods", 3))
     liveness = int(watchdog.get("liveness_check_periods", 10))
     if timeout_periods < 1 or liveness < 1:
@@ -143,8 +173,11 @@ def parse(text: str) -> Scenario:
         rest_pose=_vector(  # type: ignore[arg-type]
             "environment.rest_pose", _get(env, "rest_pose", "environment."), 3
         ),
-        contacts=(contacts[0], contacts[1]),
+        contacts=tuple(contacts),
         mu=_positive("friction.mu", _get(_get(doc, "friction", ""), "mu", "friction.")),
+        grip_policy=policy,
+        grip_margin_deg=margin,
+        grip_max_force_n=_positive("grip.max_force_n", _get(grip, "max_force_n", "grip.")),
         rate_hz=rate,
         initial_state=_vector("run.initial_state", _get(run, "initial_state", "run."), 6),
         target=_vector("run.target", _get(run, "target", "run."), 6),

@@ -13,6 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1]
 ROOT = PACKAGE.parent
 PAPER = ROOT / "scenarios" / "paper.toml"
 ANTIPODAL = ROOT / "scenarios" / "antipodal.toml"
+TRIPOD = ROOT / "scenarios" / "tripod.toml"
 
 sys.path.insert(0, str(PACKAGE))
 iox2.set_log_level(iox2.LogLevel.Error)

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
-from conftest import PAPER
+from conftest import PAPER, TRIPOD
 
-from grasp_mujoco.equilibrium import equilibrium_grip
+from grasp_mujoco.equilibrium import equilibrium_grip, grasp_matrix
 from grasp_mujoco.model import PhysicsOptions, rotate, tangent_of
 from grasp_mujoco.plant import HOVER_GAP_M, MujocoPlant, limit_force
 from grasp_mujoco.scenario import Scenario, load
@@ -22,6 +22,11 @@ def paper() -> Scenario:
     return load(PAPER)
 
 
+@pytest.fixture
+def tripod() -> Scenario:
+    return load(TRIPOD)
+
+
 def at_target(s: Scenario) -> Scenario:
     return dataclasses.replace(s, initial_state=tuple(s.target))
 
@@ -31,8 +36,11 @@ def rigid_body(s: Scenario, state: list[float], forces: list[float], seconds: fl
 
     def deriv(x: np.ndarray) -> np.ndarray:
         p = [rotate(c.position_m, x[4]) for c in s.contacts]
-        fx, fy = forces[0] + forces[2], forces[1] + forces[3]
-        tau = p[0][0] * forces[1] - p[0][1] * forces[0] + p[1][0] * forces[3] - p[1][1] * forces[2]
+        fx, fy, tau = 0.0, 0.0, 0.0
+        for i, q in enumerate(p):
+            fx += forces[2 * i]
+            fy += forces[2 * i + 1]
+            tau += q[0] * forces[2 * i + 1] - q[1] * forces[2 * i]
         kx, ky, kp = s.stiffness
         xr, yr, pr = s.rest_pose
         return np.array(
@@ -201,3 +209,83 @@ def test_two_runs_are_bit_for_bit_the_same(paper: Scenario) -> None:
         ra, rb = a.step(cmd, T), b.step(cmd, T)
         assert ra == rb
     assert a.state() == b.state()
+
+
+def test_the_tripod_grip_is_the_one_its_scenario_file_derives(tripod: Scenario) -> None:
+    # scenarios/tripod.toml: finger 1 pushes up with its full 6 N, each side finger carries
+    # (9 - 6) / 2 = 1.5 N up by friction, pressing (1.5 N) / tan(atan(0.5) - 2 deg) inward.
+    f = equilibrium_grip(tripod)
+    side = 1.5 / math.tan(math.atan(0.5) - math.radians(2.0))
+    assert f == pytest.approx([0.0, 6.0, side, 1.5, -side, 1.5], abs=1e-6)
+    p = [np.array(c.position_m) for c in tripod.contacts]
+    assert grasp_matrix(p) @ np.array(f) == pytest.approx([0.0, 9.0, 0.0], abs=1e-9)
+
+
+def test_the_tripod_holds_its_part_at_the_target_under_the_equilibrium_forces(
+    tripod: Scenario,
+) -> None:
+    s = at_target(tripod)
+    grip = equilibrium_grip(s)
+    pl = MujocoPlant(s)
+    assert pl.n == 3
+    start = [pl.tip_on_face(i)[0] for i in range(3)]
+    worst = [0.0, 0.0, 0.0]
+    for _ in range(500):
+        r = pl.step(grip, T)
+        assert r.touching == [True, True, True] and r.slipping == [False, False, False]
+        worst = [max(a, b) for a, b in zip(worst, r.max_friction_angle_deg, strict=True)]
+    x, _, y, _, phi, _ = pl.state()
+    # Against the 9 N spring force: held within 10 um and 0.1 mrad of the target for 0.5 s.
+    assert math.hypot(x - s.target[0], y - s.target[2]) < 1e-5
+    assert abs(phi) < 1e-4
+    for i in range(3):
+        assert abs(pl.tip_on_face(i)[0] - start[i]) < 1e-6  # no creep along the faces
+        assert 0.0 < pl.tip_on_face(i)[1] < 1e-4
+    assert pl.counters.contact_losses == [0, 0, 0]
+    assert pl.counters.slip_events == [0, 0, 0]
+    # The side fingers hold 2 degrees inside their 26.6 degree cones, as commanded (in the
+    # first step, while the contacts form, up to 0.4 degrees more).
+    cone = math.degrees(math.atan(s.mu))
+    assert worst[0] < 1.0
+    for i in (1, 2):
+        assert worst[i] < cone - 1.5
+        assert r.max_friction_angle_deg[i] == pytest.approx(cone - 2.0, abs=0.01)
+    # The mean contact forces MuJoCo applied are the commanded ones (the tips are at rest).
+    assert r.applied_n == pytest.approx(grip, abs=1e-3)
+
+
+def test_two_of_the_tripods_fingers_cannot_hold_it(tripod: Scenario) -> None:
+    # Finger 1 told to pull away: the side fingers alone, still at their grip, let the part
+    # drop (the scenario's point: no two fingers hold it within the limit).
+    s = at_target(tripod)
+    grip = equilibrium_grip(s)
+    pl = MujocoPlant(s)
+    cmd = [0.0, -1.0, *grip[2:]]
+    for _ in range(100):
+        r = pl.step(cmd, T)
+    assert not r.touching[0]
+    assert pl.counters.contact_losses[0] == 1
+    assert pl.counters.slip_events[1] > 0 and pl.counters.slip_events[2] > 0
+    assert pl.state()[2] < s.target[2] - 5e-3  # fallen by over 5 mm in 0.1 s
+
+
+def test_tripod_forces_inside_the_cones_reach_the_part_as_in_the_rigid_body_model(
+    tripod: Scenario,
+) -> None:
+    # Finger 1 pushes 1 N up; the side fingers press 1 N inward and push 0.3 N up and down
+    # along their faces, 16.7 degrees off their normals (cone 26.6): a lift and a turn.
+    cmd = [0.0, 1.0, 1.0, 0.3, -1.0, -0.3]
+    pl = MujocoPlant(tripod)
+    for _ in range(20):
+        r = pl.step(cmd, T)
+        assert r.touching == [True] * 3 and r.slipping == [False] * 3
+    want = rigid_body(tripod, list(tripod.initial_state), cmd, 0.02)
+    got = pl.state()
+    # The three 1 g tips ride along with the 50 g part (and add 3 % to its 3e-5 kg m^2 each on
+    # their 30 mm levers): 6 to 9 % of the force goes into them, and as the part turns by 80
+    # mrad they pull it sideways by 0.04 mm.
+    for i in range(6):
+        tol = 1e-4 if i % 2 == 0 else 1e-2
+        assert got[i] == pytest.approx(want[i], rel=0.1, abs=tol), (i, got, want)
+    # What reached the part is the command (within what the tips take).
+    assert r.applied_n == pytest.approx(cmd, rel=0.1, abs=0.03)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import ANTIPODAL, PAPER
+from conftest import ANTIPODAL, PAPER, TRIPOD
 
 from grasp_mujoco.scenario import ScenarioError, load, parse
 
@@ -55,7 +55,36 @@ def test_a_bad_value_names_its_field(old: str, new: str, field: str) -> None:
         parse(_paper_with(old, new))
 
 
-def test_a_third_contact_is_refused() -> None:
-    text = PAPER.read_text() + "\n[[contacts]]\nposition_m = [0.0, 0.0]\nnormal = [1.0, 0.0]\n"
-    with pytest.raises(ScenarioError, match="exactly 2 contacts"):
+def test_the_tripod_has_three_contacts_in_the_file_order() -> None:
+    s = load(TRIPOD)
+    assert s.n_contacts == 3
+    assert [c.position_m for c in s.contacts] == [(0.0, -0.03), (-0.03, 0.0), (0.03, 0.0)]
+    assert [c.normal for c in s.contacts] == [(0.0, 1.0), (1.0, 0.0), (-1.0, 0.0)]
+    assert s.mu == 0.5
+    assert s.target == (0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+
+
+def _contact(x: float) -> str:
+    return f"\n[[contacts]]\nposition_m = [{x}, 0.0]\nnormal = [1.0, 0.0]\n"
+
+
+def test_two_to_six_contacts_are_read_and_seven_or_one_refused() -> None:
+    text = PAPER.read_text()
+    for extra in range(5):
+        s = parse(text + "".join(_contact(0.01 * (i + 1)) for i in range(extra)))
+        assert s.n_contacts == 2 + extra
+    with pytest.raises(ScenarioError, match="expected 2 to 6 contacts, found 7"):
+        parse(text + "".join(_contact(0.01 * (i + 1)) for i in range(5)))
+    first = text.index("[[contacts]]")
+    second = text.index("[[contacts]]", first + 1)
+    one = text[:second] + text[text.index("[friction]") :]
+    with pytest.raises(ScenarioError, match="found 1"):
+        parse(one)
+
+
+def test_two_contacts_at_one_point_are_refused() -> None:
+    text = PAPER.read_text() + _contact(0.01) + _contact(0.01)
+    with pytest.raises(
+        ScenarioError, match=r"contacts\[3\].position_m: coincides with contacts\[2\]"
+    ):
         parse(text)

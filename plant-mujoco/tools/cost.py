@@ -1,8 +1,8 @@
 """What one control period of the MuJoCo plant costs, without the link: MuJoCo's own step
 (mj_step) and the plant's whole period (the steps of one period plus the finger rule and the
-contact read-out in Python), on the paper scenario's grip held at its target.
+contact read-out in Python), on a scenario's grip held at its target (the paper's by default).
 
-    plant-mujoco/.venv/bin/python plant-mujoco/tools/cost.py [--periods N]
+    plant-mujoco/.venv/bin/python plant-mujoco/tools/cost.py [SCENARIO] [--periods N]
 """
 
 from __future__ import annotations
@@ -32,9 +32,10 @@ def quantiles(v: list[float]) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("scenario", nargs="?", type=Path, default=ROOT / "scenarios" / "paper.toml")
     ap.add_argument("--periods", type=int, default=5000)
     a = ap.parse_args()
-    s = load(ROOT / "scenarios" / "paper.toml")
+    s = load(a.scenario)
     s = dataclasses.replace(s, initial_state=tuple(s.target))
     grip = equilibrium_grip(s)
     pl = MujocoPlant(s)
@@ -51,7 +52,10 @@ def main() -> int:
         t0 = time.perf_counter_ns()
         mujoco.mj_step(m, d)
         step_us.append((time.perf_counter_ns() - t0) / 1e3)
-    print(f"MuJoCo {mujoco.__version__}, load average {os.getloadavg()[0]:.2f}")
+    print(
+        f"MuJoCo {mujoco.__version__}, {s.name} ({s.n_contacts} fingers), "
+        f"load average {os.getloadavg()[0]:.2f}"
+    )
     print(f"mj_step (one {pl.options.timestep_s * 1e3:.1f} ms step): {quantiles(step_us)}")
     print(f"plant period ({n} steps, finger rule, contact read-out): {quantiles(period_us)}")
     return 0

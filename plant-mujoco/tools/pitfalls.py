@@ -1,7 +1,8 @@
 """The MuJoCo pitfalls of the README, measured: each physics choice of PhysicsOptions against the
 setting it replaces, on the paper scenario's object held at its target by the equilibrium grip
 (no controller: the forces that balance the springs there, with the internal force that makes
-both friction angles equal, 42 degrees in a 52.4 degree cone), for one simulated second.
+both friction angles equal, 42 degrees in a 52.4 degree cone; with more fingers the least normal
+force 2 degrees inside the cones, grasp_mujoco/equilibrium.py), for one simulated second.
 
     plant-mujoco/.venv/bin/python plant-mujoco/tools/pitfalls.py [SCENARIO] [--markdown]
 """
@@ -40,7 +41,7 @@ def hold(s: Scenario, o: PhysicsOptions, command: list[float], seconds: float) -
         c, sn = math.cos(phi), math.sin(phi)
         return np.array([c * t[0] + sn * t[1], -sn * t[0] + c * t[1]])
 
-    start = [tip_in_object(i) for i in range(2)]
+    start = [tip_in_object(i) for i in range(pl.n)]
     first = pl.step(command, s.period_s)
     max_slip = list(first.max_slip_speed_m_s)
     depth = 0.0
@@ -54,7 +55,7 @@ def hold(s: Scenario, o: PhysicsOptions, command: list[float], seconds: float) -
             depth = max(depth, float(-np.min(d.contact.dist)))
     cost_us = (time.perf_counter() - t0) / max(periods - 1, 1) * 1e6
     drift = []
-    for i in range(2):
+    for i in range(pl.n):
         nx, ny = s.contacts[i].normal
         tangent = np.array([-ny, nx])
         drift.append(abs(float((tip_in_object(i) - start[i]) @ tangent)))
@@ -68,7 +69,7 @@ def hold(s: Scenario, o: PhysicsOptions, command: list[float], seconds: float) -
         "object_mm": math.hypot(x - s.target[0], y - s.target[2]) * 1e3,
         "rotation_mrad": (phi - phi0) * 1e3,
         "losses": float(sum(c.contact_losses)),
-        "first_touch": float(first.touching[0] and first.touching[1]),
+        "first_touch": float(all(first.touching)),
         "cost_us": cost_us,
     }
 
@@ -80,7 +81,7 @@ def release(s: Scenario, o: PhysicsOptions, seconds: float) -> float:
     pl = MujocoPlant(at_target, o)
     grip = equilibrium_grip(s)
     n1 = s.contacts[0].normal
-    command = [-n1[0], -n1[1], grip[2], grip[3]]
+    command = [-n1[0], -n1[1], *grip[2:]]
     for _ in range(round(seconds / s.period_s)):
         pl.step(command, s.period_s)
     x, _, y, _, phi, _ = pl.state()

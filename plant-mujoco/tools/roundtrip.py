@@ -43,12 +43,15 @@ def main() -> int:
     ctl = subprocess.Popen(argv, stderr=subprocess.DEVNULL)
     try:
         grant = setup(a.cpu, 80)
-        with PlantLink(rid, WaitMode.BUSY_POLL) as link:
+        with PlantLink(rid, WaitMode.BUSY_POLL, 2) as link:
             link.wait_for_peer(10.0)
             rtt = []
             for seq in range(a.samples):
                 state = [1e-6 * seq, 0.0, 0.0, 0.0, 0.0, 0.0]
-                s = p.sensor_sample(seq, time.monotonic_ns(), state, 3, link.outgoing_version)
+                flags = p.TOUCHING[0] | p.TOUCHING[1]
+                s = p.sensor_sample(
+                    seq, time.monotonic_ns(), state, flags, link.outgoing_version, 2
+                )
                 t0 = time.monotonic_ns()
                 link.send(s)
                 while True:
@@ -58,7 +61,10 @@ def main() -> int:
                     if c.seq == seq:
                         break
                 rtt.append(time.monotonic_ns() - t0)
-            link.send(p.sensor_sample(a.samples, time.monotonic_ns(), state, p.END_OF_RUN, 1))
+            end = p.sensor_sample(
+                a.samples, time.monotonic_ns(), state, p.END_OF_RUN, link.outgoing_version, 2
+            )
+            link.send(end)
         rtt.sort()
         q = [rtt[int(f * (len(rtt) - 1))] / 1e3 for f in (0.5, 0.99)]
         print(
