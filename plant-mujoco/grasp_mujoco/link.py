@@ -108,6 +108,47 @@ def _has_dead_foreign_node(service: Any, own: Any) -> bool:
     )
 
 
+def open_pubsub(
+    node: Any,
+    name: iox2.ServiceName,
+    payload: type[ctypes.Structure],
+    buffer: int,
+    topology: p.Topology,
+) -> Any:
+    """Opens or creates a publish-subscribe service with the settings of ipc/src/link.rs."""
+    writers, readers, nodes = topology.limits()
+    return (
+        node.service_builder(name)
+        .publish_subscribe(payload)
+        .max_publishers(writers)
+        .max_subscribers(readers)
+        .max_nodes(nodes)
+        .history_size(p.HISTORY_SIZE)
+        .subscriber_max_buffer_size(buffer)
+        .subscriber_max_borrowed_samples(p.SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(True)
+        .open_or_create()
+    )
+
+
+def open_event(node: Any, name: iox2.ServiceName, topology: p.Topology) -> Any:
+    """Opens or creates an event service with the settings of ipc/src/link.rs."""
+    writers, readers, nodes = topology.limits()
+    return (
+        node.service_builder(name)
+        .event()
+        .max_notifiers(writers)
+        .max_listeners(readers)
+        .max_nodes(nodes)
+        .event_id_max_value(p.EVENT_ID_MAX)
+        .disable_notifier_created_event()
+        .notifier_dropped_event(iox2.EventId.new(p.PEER_LEFT_EVENT))
+        .notifier_dead_event(iox2.EventId.new(p.PEER_DEAD_EVENT))
+        .disable_deadline()
+        .open_or_create()
+    )
+
+
 class PlantLink:
     """The plant side: publishes sensor samples, subscribes commands."""
 
@@ -158,35 +199,10 @@ class PlantLink:
         return iox2.ServiceName.new(f"grasp/{self.run_id}/{topic}")
 
     def _pubsub(self, topic: str, payload: type[ctypes.Structure], buffer: int) -> Any:
-        writers, readers, nodes = self.topology.limits()
-        return (
-            self.node.service_builder(self._name(topic))
-            .publish_subscribe(payload)
-            .max_publishers(writers)
-            .max_subscribers(readers)
-            .max_nodes(nodes)
-            .history_size(p.HISTORY_SIZE)
-            .subscriber_max_buffer_size(buffer)
-            .subscriber_max_borrowed_samples(p.SUBSCRIBER_MAX_BORROWED_SAMPLES)
-            .enable_safe_overflow(True)
-            .open_or_create()
-        )
+        return open_pubsub(self.node, self._name(topic), payload, buffer, self.topology)
 
     def _event(self, topic: str) -> Any:
-        writers, readers, nodes = self.topology.limits()
-        return (
-            self.node.service_builder(self._name(topic))
-            .event()
-            .max_notifiers(writers)
-            .max_listeners(readers)
-            .max_nodes(nodes)
-            .event_id_max_value(p.EVENT_ID_MAX)
-            .disable_notifier_created_event()
-            .notifier_dropped_event(iox2.EventId.new(p.PEER_LEFT_EVENT))
-            .notifier_dead_event(iox2.EventId.new(p.PEER_DEAD_EVENT))
-            .disable_deadline()
-            .open_or_create()
-        )
+        return open_event(self.node, self._name(topic), self.topology)
 
     @property
     def outgoing_version(self) -> int:

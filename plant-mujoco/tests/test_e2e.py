@@ -19,10 +19,11 @@ from typing import IO, Any
 
 import iceoryx2 as iox2
 import pytest
-from conftest import PACKAGE, PAPER, ROOT, rust_bin
+from conftest import PACKAGE, PAPER, ROOT, TRIPOD, rust_bin
 
 from grasp_mujoco import protocol as p
 from grasp_mujoco import records
+from grasp_mujoco.link import open_event, open_pubsub
 
 LAUNCHER = PACKAGE / "plant-mujoco"
 LIMIT_S = 120.0
@@ -109,8 +110,9 @@ def plant(
     rid: str,
     *extra: str,
     e: dict[str, str] | None = None,
+    scenario: Path = PAPER,
 ) -> Proc:
-    argv = [str(LAUNCHER), str(PAPER), "--run-id", rid, "--out", str(dir / label), *extra]
+    argv = [str(LAUNCHER), str(scenario), "--run-id", rid, "--out", str(dir / label), *extra]
     proc = Proc(dir, label, argv, e or env())
     procs.append(proc)
     return proc
@@ -370,3 +372,80 @@ def test_the_command_line_refuses_what_it_cannot_do(tmp_path: Path) -> None:
         r = subprocess.run([str(LAUNCHER), *args], env=env(), capture_output=True, text=True)
         assert r.returncode == code, (args, r.stderr)
         assert text in r.stderr, r.stderr
+
+
+class ControllerStub:
+    """The controller's end of a run's services, opened from Python with the settings of
+    ipc/src/link.rs: a controller that answers with whatever command a test makes."""
+
+    def __init__(self, rid: str) -> None:
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new(f"grasp-controller-{rid}"))
+            .create(iox2.ServiceType.Ipc)
+        )
+        one = p.Topology.ONE_HOST
+
+        def name(topic: str) -> iox2.ServiceName:
+            return iox2.ServiceName.new(f"grasp/{rid}/{topic}")
+
+        sensor = open_pubsub(self.node, name("sensor"), p.SensorSample, p.SENSOR_BUFFER_SIZE, one)
+        command = open_pubsub(
+            self.node, name("command"), p.CommandSample, p.COMMAND_BUFFER_SIZE, one
+        )
+        self.services = [sensor, command]
+        self.events = [
+            open_event(self.node, name(t), one) for t in ("sensor_event", "command_event")
+        ]
+        self.subscriber = sensor.subscriber_builder().buffer_size(p.SENSOR_BUFFER_SIZE).create()
+        self.notifier = (
+            self.events[1].notifier_builder().default_event_id(iox2.EventId.new(1)).create()
+        )
+        self.publisher = command.publisher_builder().max_loaned_samples(1).create()
+
+    def receive(self, timeout_s: float) -> p.SensorSample:
+        until = time.monotonic() + timeout_s
+        while time.monotonic() < until:
+            self.publisher.update_connections()
+            sample = self.subscriber.receive()
+            if sample is not None:
+                value = p.SensorSample.from_buffer_copy(sample.payload().contents)
+                sample.delete()
+                return value
+            time.sleep(0.001)
+        pytest.fail(f"no sensor sample within {timeout_s} s")
+
+    def send(self, c: p.CommandSample) -> None:
+        self.publisher.loan_uninit().write_payload(c).send()
+        self.notifier.notify()
+
+    def close(self) -> None:
+        for obj in (self.publisher, self.notifier, self.subscriber, *self.events, *self.services):
+            if hasattr(obj, "delete"):
+                obj.delete()
+        del self.node
+
+
+def test_a_command_for_another_number_of_fingers_ends_the_run(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    rid = run_id("count")
+    pl = plant(procs, tmp_path, "p", rid, scenario=TRIPOD)
+    stub = ControllerStub(rid)
+    try:
+        s = stub.receive(30.0)
+        # The tripod plant says it has three contacts, all touching at the start.
+        assert (s.seq, s.n_contacts, s.header.version) == (0, 3, p.PROTOCOL_VERSION)
+        assert s.contact_flags == p.TOUCHING[0] | p.TOUCHING[1] | p.TOUCHING[2]
+        c = p.CommandSample()
+        c.header.magic, c.header.version, c.header.kind = p.MAGIC, p.PROTOCOL_VERSION, 2
+        c.seq = s.seq
+        c.n_fingers = 2
+        c.forces_n[1] = 1.0
+        stub.send(c)
+        assert pl.wait(30.0) == 3, pl.stderr()
+    finally:
+        stub.close()
+    err = pl.stderr()
+    assert "finger count mismatch" in err and "n_fingers = 2" in err and "3 contacts" in err, err
+    assert not (tmp_path / "p" / "plant-summary.json").exists()
