@@ -176,10 +176,18 @@ class PlantLink:
             .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
             .create(iox2.ServiceType.Ipc)
         )
-        self.tx_service = self._pubsub("sensor", p.SensorSample, p.SENSOR_BUFFER_SIZE)
-        self.rx_service = self._pubsub("command", p.CommandSample, p.COMMAND_BUFFER_SIZE)
-        self.tx_event = self._event("sensor_event")
-        self.rx_event = self._event("command_event")
+        try:
+            self.tx_service = self._pubsub("sensor", p.SensorSample, p.SENSOR_BUFFER_SIZE)
+            self.rx_service = self._pubsub("command", p.CommandSample, p.COMMAND_BUFFER_SIZE)
+            self.tx_event = self._event("sensor_event")
+            self.rx_event = self._event("command_event")
+        except Exception as e:  # iceoryx2's open errors: the peer created other settings
+            writers, readers, nodes = self.topology.limits()
+            raise LinkError(
+                f"opening the services of run {run_id} failed: {e} (this side asks for "
+                f"{writers} writers, {readers} readers and {nodes} nodes per service, the "
+                f"{self.topology.value} topology of {p.TOPOLOGY_ENV})"
+            ) from None
         # The listener before the subscriber: once the peer sees our subscriber, our listener
         # exists too.
         self.listener = (

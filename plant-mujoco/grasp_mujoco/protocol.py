@@ -245,27 +245,28 @@ class BadCount(DecodeError):
 
 
 class UnusedNotZero(DecodeError):
-    """A slot beyond the sample's count, or padding, is not zero."""
+    """An entry beyond the sample's count, or padding, is not zero."""
 
     reason = "unused_not_zero"
 
     def __init__(self, field: str, index: int) -> None:
-        super().__init__(f"unused entry not zero in field {field}[{index}]")
+        super().__init__(f"non-zero value in unused field {field}[{index}]")
         self.field = field
         self.index = index
 
 
 class CountMismatch(DecodeError):
-    """A valid command for another number of fingers than the scenario's: the run must end,
-    as on a version mismatch."""
+    """A valid sample for another number of fingers than this side's scenario: the run must
+    end, as on a version mismatch."""
 
     reason = "count_mismatch"
 
-    def __init__(self, found: int, expected: int) -> None:
+    def __init__(self, field: str, found: int, expected: int) -> None:
         super().__init__(
-            f"finger count mismatch: the command has n_fingers = {found}, this plant's "
-            f"scenario has {expected} contacts"
+            f"finger count mismatch: this side's scenario has {expected} contacts, peer sent "
+            f"{field} = {found}"
         )
+        self.field = field
         self.found = found
         self.expected = expected
 
@@ -313,8 +314,9 @@ def _used(field: str, n: int) -> int:
 
 def validate_command(c: CommandSample, expected_fingers: int | None = None) -> None:
     """Checks a command as ``CommandSample::validate``: the header, ``n_fingers`` in 2 to 6,
-    every float in use finite, every unused slot and the padding zero; then, when
-    ``expected_fingers`` is given, that the command is for that many fingers."""
+    then field by field every entry in use finite and every unused one zero, then the padding;
+    then, when ``expected_fingers`` is given, that the command is for that many fingers
+    (``CommandSample::check_count``)."""
     magic, version, kind = _HEADER.unpack_from(c, 0)
     _check_header(magic, version, kind, KIND_COMMAND)
     n, *pad = _COMMAND_TAIL.unpack_from(c, CommandSample.n_fingers.offset)
@@ -328,22 +330,22 @@ def validate_command(c: CommandSample, expected_fingers: int | None = None) -> N
         used += floats[start : start + k]
         unused += floats[start + k : start + length]
     # A finite sum has no NaN or infinity in it (either makes the sum non-finite); only a sum
-    # that is not finite needs the field-by-field look (which also accepts a mere overflow).
-    if not math.isfinite(sum(used)):
-        for name, start, _ in _FLOAT_FIELDS:
-            for i in range(_used(name, n)):
+    # that is not finite, or an unused entry that is not zero, needs the field-by-field look
+    # (in the Rust order, which also accepts a mere overflow of the sum).
+    if not math.isfinite(sum(used)) or any(v != 0.0 for v in unused):
+        for name, start, length in _FLOAT_FIELDS:
+            k = _used(name, n)
+            for i in range(k):
                 if not math.isfinite(floats[start + i]):
                     raise NonFinite(f"non-finite value in field {name}[{i}]")
-    if any(v != 0.0 for v in unused) or any(pad):
-        for name, start, length in _FLOAT_FIELDS:
-            for i in range(_used(name, n), length):
+            for i in range(k, length):
                 if floats[start + i] != 0.0:
                     raise UnusedNotZero(name, i)
-        for i, b in enumerate(pad):
-            if b != 0:
-                raise UnusedNotZero("_pad", i)
+    for i, b in enumerate(pad):
+        if b != 0:
+            raise UnusedNotZero("_pad", i)
     if expected_fingers is not None and n != expected_fingers:
-        raise CountMismatch(n, expected_fingers)
+        raise CountMismatch("n_fingers", n, expected_fingers)
 
 
 _SCALARS: dict[str, type[Any]] = {
@@ -402,10 +404,19 @@ def check_layout(layout: dict[str, Any]) -> list[str]:
     expect("kinds.command", KIND_COMMAND, layout["kinds"]["command"])
     expect("version_override_env", VERSION_OVERRIDE_ENV, layout["version_override_env"])
     expect("run_id.max_len", MAX_RUN_ID_LEN, layout["run_id"]["max_len"])
-    flags = {f"contact{i + 1}_touching": bit for i, bit in enumerate(TOUCHING)}
-    flags |= {f"contact{i + 1}_slipping": bit for i, bit in enumerate(SLIPPING)}
-    flags["end_of_run"] = END_OF_RUN
+    flags: dict[str, Any] = {
+        "contact1_touching": TOUCHING[0],
+        "contact2_touching": TOUCHING[1],
+        "contact1_slipping": SLIPPING[0],
+        "contact2_slipping": SLIPPING[1],
+        "touching": list(TOUCHING),
+        "slipping": list(SLIPPING),
+        "touching_shift": TOUCHING_SHIFT,
+        "slipping_shift": SLIPPING_SHIFT,
+        "end_of_run": END_OF_RUN,
+    }
     expect("contact_flags", flags, layout["contact_flags"])
+    expect("fingers", {"min": MIN_FINGERS, "max": MAX_FINGERS}, layout.get("fingers"))
     expect("command_flags.safe_hold", SAFE_HOLD_FLAG, layout["command_flags"]["safe_hold"])
     constants: dict[str, int] = {
         "max_writers": MAX_WRITERS,
@@ -422,7 +433,6 @@ def check_layout(layout: dict[str, Any]) -> list[str]:
     }
     # Listed in the layout by later versions of it; checked when they are there.
     optional = {
-        "max_fingers": MAX_FINGERS,
         "tunnel_max_writers": TUNNEL_MAX_WRITERS,
         "tunnel_max_readers": TUNNEL_MAX_READERS,
         "tunnel_max_nodes": TUNNEL_MAX_NODES,

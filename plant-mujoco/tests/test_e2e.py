@@ -449,3 +449,36 @@ def test_a_command_for_another_number_of_fingers_ends_the_run(
     err = pl.stderr()
     assert "finger count mismatch" in err and "n_fingers = 2" in err and "3 contacts" in err, err
     assert not (tmp_path / "p" / "plant-summary.json").exists()
+
+
+def test_under_the_tunnel_topology_both_sides_open_the_same_services(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    # iceoryx2 refuses to open a service that admits fewer ports than the opener asks for, so
+    # each side starts first once: a plant asking for more than rt-loop created, or the other
+    # way round, fails at open.
+    tunnel = {**env(), p.TOPOLOGY_ENV: "tunnel"}
+    for first in ("rt-loop", "plant"):
+        rid = run_id(f"tunnel-{first}")
+        if first == "rt-loop":
+            ctl = rt_loop(procs, tmp_path, f"rt-{first}", rid, e=tunnel)
+            wait_for_node(f"grasp-controller-{rid}")
+            pl = plant(procs, tmp_path, f"p-{first}", rid, "--duration-s", "0.2", e=tunnel)
+        else:
+            pl = plant(procs, tmp_path, f"p-{first}", rid, "--duration-s", "0.2", e=tunnel)
+            wait_for_node(f"grasp-plant-{rid}")
+            ctl = rt_loop(procs, tmp_path, f"rt-{first}", rid, e=tunnel)
+        pl.wait_ok()
+        ctl.wait_ok()
+        assert read_json(tmp_path / f"p-{first}" / "plant-summary.json")["cycles"] == 200
+        assert read_json(tmp_path / f"rt-{first}.json")["end"] == "EndOfRun"
+    # Without the variable on the plant's side, a tunnel rt-loop's services admit what the
+    # plant asks for, but a tunnel plant cannot open a one-host rt-loop's.
+    rid = run_id("tunnel-mixed")
+    ctl = rt_loop(procs, tmp_path, "rt-mixed", rid)
+    wait_for_node(f"grasp-controller-{rid}")
+    pl = plant(procs, tmp_path, "p-mixed", rid, e=tunnel)
+    assert pl.wait(30.0) != 0
+    assert "DoesNotSupportRequestedAmountOfPublishers" in pl.stderr(), pl.stderr()
+    assert "the tunnel topology of GRASP_IPC_TOPOLOGY" in pl.stderr(), pl.stderr()
+    ctl.close()

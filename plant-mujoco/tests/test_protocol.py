@@ -205,7 +205,9 @@ def test_a_command_for_another_number_of_fingers_is_refused_naming_both() -> Non
     with pytest.raises(p.CountMismatch) as e:
         p.validate_command(_command(2), 3)
     text = str(e.value)
-    assert "n_fingers = 2" in text and "3 contacts" in text
+    assert text == (
+        "finger count mismatch: this side's scenario has 3 contacts, peer sent n_fingers = 2"
+    )
     assert (e.value.found, e.value.expected) == (2, 3)
     # The count is checked after the content: a malformed command is refused for that.
     c = _command(2)
