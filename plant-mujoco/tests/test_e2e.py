@@ -482,3 +482,16 @@ def test_under_the_tunnel_topology_both_sides_open_the_same_services(
     assert "DoesNotSupportRequestedAmountOfPublishers" in pl.stderr(), pl.stderr()
     assert "the tunnel topology of GRASP_IPC_TOPOLOGY" in pl.stderr(), pl.stderr()
     ctl.close()
+
+
+def test_rt_loop_refuses_a_plant_with_another_number_of_contacts(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    rid = run_id("count-rt")
+    ctl = rt_loop(procs, tmp_path, "rt", rid)
+    pl = plant(procs, tmp_path, "p", rid, "--controller-loss-timeout-s", "1", scenario=TRIPOD)
+    code = ctl.wait()
+    err = ctl.stderr()
+    assert code == 4, err
+    assert "finger count mismatch" in err and "2 contacts" in err and "n_contacts = 3" in err, err
+    assert pl.wait() != 0
