@@ -164,6 +164,8 @@ def check_trajectory_columns(schema: dict[str, Any]) -> list[str]:
         problems.append("trajectory.csv 0/1 columns differ")
     if set(t["integer_columns"]) != INTEGER_COLUMNS:
         problems.append("trajectory.csv integer columns differ")
+    if set(t.get("optional_columns", [])) != OPTIONAL_COLUMNS:
+        problems.append("trajectory.csv optional (empty when absent) columns differ")
     return problems
 
 

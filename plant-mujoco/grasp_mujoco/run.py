@@ -191,7 +191,10 @@ class Peer:
             self.events.push("recovered", seq, span)
 
     def refuse(self, e: p.DecodeError) -> None:
-        if isinstance(e, (p.VersionMismatch, p.CountMismatch)):
+        # A peer of another version or finger count, or one that writes where its count says
+        # nothing is, is not sending a bad command but is a peer to refuse altogether (as
+        # plant-sim does).
+        if isinstance(e, (p.VersionMismatch, p.BadCount, p.CountMismatch, p.UnusedNotZero)):
             raise RunError(f"rejected command from the controller: {e}")
         self.refused[e.reason] = self.refused.get(e.reason, 0) + 1
 

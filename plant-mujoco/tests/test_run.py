@@ -34,10 +34,14 @@ def test_a_bad_command_is_counted_by_reason() -> None:
     [
         p.VersionMismatch("protocol version mismatch: this build speaks 2, peer sent 1"),
         p.CountMismatch("n_fingers", 2, 3),
+        p.BadCount("n_fingers", 7),
+        p.UnusedNotZero("forces_n", 6),
     ],
-    ids=["version", "count"],
+    ids=["version", "count", "bad-count", "unused"],
 )
-def test_a_peer_of_another_version_or_finger_count_ends_the_run(error: p.DecodeError) -> None:
+def test_a_peer_of_another_version_or_finger_count_or_layout_ends_the_run(
+    error: p.DecodeError,
+) -> None:
     peer = _peer()
     with pytest.raises(RunError, match="rejected command from the controller") as e:
         peer.refuse(error)
