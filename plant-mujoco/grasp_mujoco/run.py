@@ -123,6 +123,12 @@ class _Answer:
         self.command = command
 
 
+def refusal_reasons() -> list[str]:
+    """The reasons plant-summary.json counts refused commands by (records/record-schema.json)."""
+    keys = load_schema()["plant_summary"]["keys"]["refused_commands"]["keys"]
+    return [k for k in keys if k != "total"]
+
+
 REFUSED = object()
 NOTHING = object()
 
@@ -138,9 +144,8 @@ class Peer:
     lost_since: float = 0.0
     trouble_since_ns: int = 0
     stale: int = 0
-    refused: dict[str, int] = field(
-        default_factory=lambda: {"non_finite": 0, "bad_magic": 0, "wrong_kind": 0}
-    )
+    refused: dict[str, int] = field(default_factory=lambda: dict.fromkeys(refusal_reasons(), 0))
+    """Refused commands by reason: the keys of ``RefusedCommands`` but ``total``."""
     hold_commands: int = 0
     heartbeat_holds: int = 0
     ignored_heartbeats: int = 0
@@ -191,12 +196,13 @@ class Peer:
             self.events.push("recovered", seq, span)
 
     def refuse(self, e: p.DecodeError) -> None:
-        # A peer of another version or finger count, or one that writes where its count says
-        # nothing is, is not sending a bad command but is a peer to refuse altogether (as
-        # plant-sim does).
-        if isinstance(e, (p.VersionMismatch, p.BadCount, p.CountMismatch, p.UnusedNotZero)):
+        # A peer of another version or finger count is refused altogether. A bad command is
+        # counted by reason and never applied, when plant-summary.json has a count for its
+        # reason (``RefusedCommands``, as plant-sim counts); one it has no count for (a bad
+        # count or a non-zero unused entry, if the record does not count them) ends the run too.
+        if isinstance(e, (p.VersionMismatch, p.CountMismatch)) or e.reason not in self.refused:
             raise RunError(f"rejected command from the controller: {e}")
-        self.refused[e.reason] = self.refused.get(e.reason, 0) + 1
+        self.refused[e.reason] += 1
 
     def gave_up(self) -> bool:
         t = self.cfg.controller_loss_timeout_s
