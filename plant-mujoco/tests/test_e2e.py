@@ -495,3 +495,41 @@ def test_rt_loop_refuses_a_plant_with_another_number_of_contacts(
     assert code == 4, err
     assert "finger count mismatch" in err and "2 contacts" in err and "n_contacts = 3" in err, err
     assert pl.wait() != 0
+
+
+def test_grasp_demo_runs_the_tripod_against_the_mujoco_plant(tmp_path: Path) -> None:
+    out = tmp_path / "tripod"
+    r = subprocess.run(
+        [str(rust_bin("grasp-demo")), str(TRIPOD), "--plant", "mujoco", "--out", str(out)],
+        env={**env(), "GRASP_PLANT_MUJOCO": str(LAUNCHER)},
+        capture_output=True,
+        text=True,
+        timeout=LIMIT_S,
+    )
+    assert r.returncode == 0, r.stderr[-4000:]
+    s = read_json(out / "summary.json")
+    assert s["plant"] == "mujoco"
+    o = s["optimized"]
+    assert o["policy"] == "least-squeeze" and o["cycles"] == 3000
+    # Three fingers lift the part 0.1 m against the 9 N spring force and hold it there.
+    assert o["settling_time_s"] is not None and o["settling_time_s"] < 0.5
+    x, _, y, _, phi, _ = o["final_state"]
+    assert abs(x) < 1e-3 and abs(y - 0.1) < 1e-3 and abs(phi) < 1e-2
+    assert o["pulling_periods"] == 0
+    cone = 26.565
+    assert [round(a, 2) for a in o["final_friction_angles_deg"][1:]] == [round(cone - 2.0, 2)] * 2
+    rows_ = rows(out / "optimized" / "trajectory.csv")
+    # Finger 1 pushes up all along; once the part has settled, all three touch and none slips.
+    assert all(row["touching1"] == "1" and row["slipping1"] == "0" for row in rows_)
+    held = [row for row in rows_ if float(row["t_s"]) >= 0.2]
+    for i in (1, 2, 3):
+        assert all(row[f"touching{i}"] == "1" and row[f"slipping{i}"] == "0" for row in held), i
+    # Finger 3's columns are filled, those of fingers 4 to 6 empty.
+    assert all(rows_[-1][c] != "" for c in records.TRAJECTORY_COLUMNS[32:42])
+    assert all(rows_[-1][c] == "" for c in records.TRAJECTORY_COLUMNS[42:])
+    m = read_json(out / "optimized" / "mujoco.json")
+    assert len(m["contact_losses"]) == 3 and m["contact_losses"][0] == 0
+    # LQR alone (equilibrating forces only) cannot hold the part: it sinks.
+    assert abs(s["unoptimized"]["final_state"][2] - 0.1) > 0.01
+    for f in s["figures"]:
+        assert Path(f).exists(), f
