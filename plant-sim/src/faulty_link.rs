@@ -63,12 +63,15 @@ pub struct FaultyLink<L> {
     delayed: VecDeque<(u64, SensorSample)>,
     delay_skipped: u64,
     send_errors: u64,
+    n_contacts: u8,
 }
 
 impl<L: SampleSink> FaultyLink<L> {
-    /// Wraps `link`, injecting the faults of `injector`.
-    pub fn new(link: L, injector: Injector) -> Self {
+    /// Wraps `link` of a plant with `n_contacts` contacts (stamped on every sample), injecting
+    /// the faults of `injector`.
+    pub fn new(link: L, injector: Injector, n_contacts: u8) -> Self {
         Self {
+            n_contacts,
             link,
             injector,
             windows: [false; FAULT_KINDS],
@@ -116,8 +119,7 @@ impl<L: SampleSink> FaultyLink<L> {
                 (measured, time_ns)
             }
         };
-        let mut sample =
-            SensorSample::new(seq, time_ns, state, contact_flags, crate::run::N_CONTACTS);
+        let mut sample = SensorSample::new(seq, time_ns, state, contact_flags, self.n_contacts);
         if let Some(v) = faults.nan.and_then(|i| sample.state.get_mut(i)) {
             *v = f64::NAN;
         }
@@ -191,7 +193,7 @@ mod tests {
             .iter()
             .map(|s| FaultSpec::parse(s).unwrap())
             .collect();
-        FaultyLink::new(Wire::default(), Injector::new(specs, 5))
+        FaultyLink::new(Wire::default(), Injector::new(specs, 5), 3)
     }
 
     const T: f64 = 1e-3;

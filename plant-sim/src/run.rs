@@ -49,14 +49,13 @@ use std::time::Duration;
 
 use grasp_config::{FaultSpec, Scenario, TimingMode};
 use grasp_ipc::{
-    LinkError, PlantLink, SensorSample, WaitMode, CONTACT1_SLIPPING, CONTACT1_TOUCHING,
-    CONTACT2_SLIPPING, CONTACT2_TOUCHING, END_OF_RUN,
+    slipping_bit, touching_bit, LinkError, PlantLink, SensorSample, WaitMode, END_OF_RUN,
 };
 use grasp_records::RecordError;
 use grasp_rt as rt;
 use hdrhistogram::CreationError;
 
-use crate::dynamics::{EventCounters, Plant, PlantError, PlantParams};
+use crate::dynamics::{EventCounters, PerContact, Plant, PlantError, PlantParams, MAX_FINGERS};
 use crate::faults::{Actuators, Injector};
 use crate::faulty_link::{FaultyLink, LinkCounters, Published};
 use crate::health::{peak_rss_kb, Event};
@@ -67,10 +66,6 @@ use crate::progress::Progress;
 use crate::recorder::{Recorded, Recorder, Row};
 use crate::reply::{lose, Waiting};
 use crate::sensor::{Rng, SensorError, SensorModel};
-
-/// The plant's number of contacts, sent in every sensor sample (`n_contacts`); commands of
-/// another finger count are refused.
-pub const N_CONTACTS: u8 = 2;
 
 /// How a run is set up.
 #[derive(Clone, Debug)]
@@ -266,35 +261,45 @@ pub struct Outcome {
     pub grant: rt::RtGrant,
 }
 
-/// The plant's parameters from the scenario (normals made unit; a missing contact is zero).
+/// The plant's parameters from the scenario: its k contacts (normals made unit), the entries
+/// after them zero. A scenario with more than [`MAX_FINGERS`] contacts (which the scenario's
+/// validation refuses) keeps its contact count, which [`Plant::new`] then refuses.
 pub fn plant_params(s: &Scenario) -> PlantParams {
-    let c = |i: usize| s.contacts.get(i).cloned();
-    let pos = |i| c(i).map_or([0.0; 2], |c| c.position_m);
-    let nrm = |i| {
-        c(i).map_or([0.0; 2], |c| {
-            let l = c.normal[0].hypot(c.normal[1]);
-            [c.normal[0] / l, c.normal[1] / l]
-        })
-    };
+    let mut contacts_m = [[0.0; 2]; MAX_FINGERS];
+    let mut normals = [[0.0; 2]; MAX_FINGERS];
+    for (c, (r, n)) in s
+        .contacts
+        .iter()
+        .zip(contacts_m.iter_mut().zip(normals.iter_mut()))
+    {
+        let l = c.normal[0].hypot(c.normal[1]);
+        *r = c.position_m;
+        *n = [c.normal[0] / l, c.normal[1] / l];
+    }
     PlantParams {
         mass_kg: s.object.mass_kg,
         inertia_kg_m2: s.object.inertia_kg_m2,
         stiffness: s.environment.stiffness,
         rest_pose: s.environment.rest_pose,
-        contacts_m: [pos(0), pos(1)],
-        normals: [nrm(0), nrm(1)],
+        n_contacts: s.contacts.len(),
+        contacts_m,
+        normals,
         mu: s.friction.mu,
         actuator_limit_n: s.plant.actuator_limit_n,
     }
 }
 
-/// The contact flags of a sensor sample.
-pub fn contact_flags(touching: [bool; 2], slipping: [bool; 2]) -> u32 {
+/// The contact flags of a sensor sample: bit `i` for contact `i + 1` touching, bit `8 + i`
+/// for it slipping (the unused contacts' flags are false, their bits zero).
+pub fn contact_flags(touching: PerContact<bool>, slipping: PerContact<bool>) -> u32 {
     let bit = |on: bool, flag: u32| if on { flag } else { 0 };
-    bit(touching[0], CONTACT1_TOUCHING)
-        | bit(touching[1], CONTACT2_TOUCHING)
-        | bit(slipping[0], CONTACT1_SLIPPING)
-        | bit(slipping[1], CONTACT2_SLIPPING)
+    touching
+        .iter()
+        .zip(slipping.iter())
+        .enumerate()
+        .fold(0, |flags, (i, (&t, &s))| {
+            flags | bit(t, touching_bit(i)) | bit(s, slipping_bit(i))
+        })
 }
 
 /// A duration in ns, saturated at `u64::MAX` (584 years).
@@ -312,8 +317,8 @@ struct Shell<'a> {
     hold: CommandHold,
     recorder: Recorder,
     actuators: Actuators,
-    touching: [bool; 2],
-    slipping: [bool; 2],
+    touching: PerContact<bool>,
+    slipping: PerContact<bool>,
     period_s: f64,
     substeps: u32,
     peer_timeout_ns: u64,
@@ -356,6 +361,7 @@ impl Shell<'_> {
         self.slipping = step.slipping;
         self.recorder.period(&Row {
             t_s,
+            n_contacts: self.plant.n_contacts(),
             state,
             command: decision.command,
             applied_n: step.applied_n,
@@ -440,13 +446,18 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
     };
     let recorder = Recorder::new(trajectory)?;
     let mut link = PlantLink::open(&cfg.run_id, cfg.wait)?;
-    // A controller of another finger count is refused like one of another version.
-    link.expect_count(usize::from(N_CONTACTS));
+    // The plant's number of contacts, sent in every sensor sample (`n_contacts`); a controller
+    // of another finger count is refused like one of another version.
+    let n_contacts = plant.n_contacts();
+    link.expect_count(n_contacts);
     let grant = rt::setup(cfg.cpu, cfg.fifo);
     for r in &grant.refusals {
         eprintln!("plant-sim: {r}");
     }
-    let mut link = FaultyLink::new(link, Injector::new(cfg.faults.clone(), cfg.fault_seed));
+    let injector = Injector::new(cfg.faults.clone(), cfg.fault_seed);
+    // Plant::new checked the count: 2 to 6.
+    let stamp = u8::try_from(n_contacts).unwrap_or(u8::MAX);
+    let mut link = FaultyLink::new(link, injector, stamp);
     link.link_mut().wait_for_peer(cfg.peer_timeout)?;
 
     let hold = CommandHold::new(HoldConfig::from_scenario(
@@ -455,6 +466,7 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         cfg.exit_on_controller_loss,
         cfg.controller_loss_timeout.map(ns),
     ));
+    let touching = plant.touching();
     let mut shell = Shell {
         stop,
         plant,
@@ -464,8 +476,8 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         hold,
         recorder,
         actuators: Actuators::default(),
-        touching: [true; 2],
-        slipping: [false; 2],
+        touching,
+        slipping: [false; MAX_FINGERS],
         period_s: s.period_s(),
         substeps: s.plant.substeps,
         peer_timeout_ns: ns(cfg.peer_timeout),
@@ -498,7 +510,7 @@ pub fn run(cfg: &RunConfig, stop: &AtomicBool) -> Result<Outcome, RunError> {
         rt::monotonic_ns(),
         shell.plant.state(),
         END_OF_RUN,
-        N_CONTACTS,
+        stamp,
     );
     let _ = shell.link.link_mut().send(end);
     progress.done(cycles);
@@ -521,15 +533,36 @@ mod tests {
 
     #[test]
     fn contact_flags_carry_each_contact_in_its_bit() {
-        assert_eq!(contact_flags([false; 2], [false; 2]), 0);
+        let flags = |t: [bool; MAX_FINGERS], s: [bool; MAX_FINGERS]| contact_flags(t, s);
+        let none = [false; MAX_FINGERS];
+        assert_eq!(flags(none, none), 0);
+        let two = [true, true, false, false, false, false];
         assert_eq!(
-            contact_flags([true, false], [false, true]),
-            CONTACT1_TOUCHING | CONTACT2_SLIPPING
+            flags(
+                [true, false, false, false, false, false],
+                [false, true, false, false, false, false]
+            ),
+            grasp_ipc::CONTACT1_TOUCHING | grasp_ipc::CONTACT2_SLIPPING
         );
+        assert_eq!(flags(two, two), 0b11 | 0b11 << 8);
+        // Three contacts: bits 0..2 touching, 8..10 slipping (the protocol's layout).
+        let three = [true, true, true, false, false, false];
+        assert_eq!(flags(three, none), 0b111);
         assert_eq!(
-            contact_flags([true; 2], [true; 2]),
-            CONTACT1_TOUCHING | CONTACT2_TOUCHING | CONTACT1_SLIPPING | CONTACT2_SLIPPING
+            flags(three, [false, false, true, false, false, false]),
+            0b111 | 1 << 10
         );
+        // Six: every bit of the two bytes, and nothing else (END_OF_RUN stays clear).
+        let six = [true; MAX_FINGERS];
+        assert_eq!(flags(six, six), 0x3f | 0x3f << 8);
+        assert_eq!(flags(six, six) & END_OF_RUN, 0);
+        // Each contact flag is the protocol's bit for it.
+        for i in 0..MAX_FINGERS {
+            let mut one = none;
+            one[i] = true;
+            assert_eq!(flags(one, none), touching_bit(i));
+            assert_eq!(flags(none, one), slipping_bit(i));
+        }
     }
 
     #[test]

@@ -319,22 +319,6 @@ fn a_plant_with_another_number_of_contacts_is_refused_by_the_controller_naming_b
     );
 }
 
-#[test]
-fn a_three_finger_scenario_is_refused_by_the_two_finger_plant_naming_the_contacts() {
-    // scenarios/tripod.toml is a valid scenario (grasp-design designs its gain), but plant-sim
-    // simulates two contacts: it refuses it in one line instead of using two of them.
-    let tripod = root().join("scenarios/tripod.toml");
-    let mut cmd = Command::new(bin("plant-sim"));
-    cmd.arg(&tripod).args(["--run-id", "never-started"]);
-    let o = Guard::spawn("plant-sim", cmd).wait(Duration::from_secs(20));
-    assert_eq!(o.status.code(), Some(2), "{}", describe(o.status, &o));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("contacts: scenario 'tripod' has 3 contacts, plant-sim simulates 2"),
-        "{err}"
-    );
-}
-
 /// rt-loop's one line on stderr and its exit status, for a start that must be refused.
 fn refused_start(args: &[&std::ffi::OsStr]) -> String {
     let mut cmd = Command::new(bin("rt-loop"));

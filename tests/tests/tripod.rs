@@ -1,0 +1,163 @@
+//! End-to-end: the three-finger scenario (scenarios/tripod.toml) with the real binaries, rt-loop
+//! and plant-sim over iceoryx2 in lock-step. The part hangs on springs that pull it down with
+//! 9 N at the target; each finger may push with 6 N at most, so no two fingers could hold it.
+//! Checked on the plant's own record of every period: the part is held at the target, no
+//! contact is lost and none slips, every finger pushes (carries load) within the force limit,
+//! and every force stays the friction margin inside its cone.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use grasp_config::Scenario;
+use grasp_records::{PlantSummary, TrajectoryRow};
+use grasp_tests::{bin, describe, root, services_named, Guard, Scratch};
+
+fn tripod() -> PathBuf {
+    root().join("scenarios/tripod.toml")
+}
+
+fn paper() -> PathBuf {
+    root().join("scenarios/paper.toml")
+}
+
+/// rt-loop on `controller`'s scenario and plant-sim on `plant`'s, lock-step, with the plant's
+/// output in `out`; both processes' outputs.
+fn pair(
+    controller: &Path,
+    plant: &Path,
+    out: &Path,
+) -> (std::process::Output, std::process::Output) {
+    let id = grasp_ipc::unique_run_id();
+    let mut ctl = Command::new(bin("rt-loop"));
+    ctl.arg(controller)
+        .args(["--run-id", &id, "--wait", "event", "--fifo", "0"]);
+    let ctl = Guard::spawn("rt-loop", ctl);
+    let mut p = Command::new(bin("plant-sim"));
+    p.arg(plant)
+        .args(["--run-id", &id, "--wait", "event", "--fifo", "0"])
+        .args(["--peer-timeout-s", "10"])
+        .arg("--out")
+        .arg(out);
+    let p = Guard::spawn("plant-sim", p);
+    let po = p.wait(Duration::from_secs(120));
+    let co = ctl.wait(Duration::from_secs(30));
+    assert!(
+        services_named(&id).is_empty(),
+        "stale services: {:?}",
+        services_named(&id)
+    );
+    (co, po)
+}
+
+/// `v` rotated by `phi` (rad).
+fn rotate(v: [f64; 2], phi: f64) -> [f64; 2] {
+    let (s, c) = phi.sin_cos();
+    [c * v[0] - s * v[1], s * v[0] + c * v[1]]
+}
+
+#[test]
+fn the_tripod_holds_its_part_at_the_target_with_every_finger_loaded_inside_its_cone() {
+    let dir = Scratch::new("tripod");
+    let (c, p) = pair(&tripod(), &tripod(), &dir.0);
+    assert!(p.status.success(), "plant-sim: {}", describe(p.status, &p));
+    assert!(c.status.success(), "rt-loop: {}", describe(c.status, &c));
+
+    let scenario = Scenario::load(&tripod()).unwrap();
+    let limit_n = scenario.grip.max_force_n;
+    let cone_minus_margin_deg = scenario.friction.mu.atan().to_degrees() - scenario.grip.margin_deg;
+    let target = scenario.run.target;
+
+    let sum: PlantSummary = grasp_records::read_json(&dir.0.join("plant-summary.json")).unwrap();
+    assert_eq!(sum.cycles, 3000);
+    assert_eq!(
+        (
+            sum.contact_losses,
+            sum.slip_events,
+            sum.late_commands,
+            sum.refused_commands.total
+        ),
+        (0, 0, 0, 0),
+        "{sum:#?}"
+    );
+
+    let rows: Vec<TrajectoryRow> =
+        grasp_records::read_trajectory(&dir.0.join("trajectory.csv")).unwrap();
+    assert_eq!(rows.len(), 3000);
+    let mut least_normal_n = f64::INFINITY;
+    let mut most_normal_n = 0.0_f64;
+    let mut widest_deg = 0.0_f64;
+    for r in &rows {
+        assert_eq!(r.n_fingers(), 3, "t = {} s", r.t_s);
+        assert_eq!(r.inconsistent_finger(), None, "t = {} s", r.t_s);
+        for (i, (f, c)) in r.fingers().zip(&scenario.contacts).enumerate() {
+            let at = format!("finger {} at t = {} s", i + 1, r.t_s);
+            assert!(f.touching && !f.slipping, "{at}");
+            // The force the contact transmitted, split along the normal at the part's angle.
+            let n = rotate(c.normal, r.phi_rad);
+            let t = [-n[1], n[0]];
+            let normal_n = n[0] * f.applied_n[0] + n[1] * f.applied_n[1];
+            let tangential_n = t[0] * f.applied_n[0] + t[1] * f.applied_n[1];
+            least_normal_n = least_normal_n.min(normal_n);
+            most_normal_n = most_normal_n.max(normal_n);
+            let angle_deg = tangential_n.abs().atan2(normal_n).to_degrees();
+            widest_deg = widest_deg.max(angle_deg);
+            // The controller's own angle of its command, within the margin.
+            assert!(
+                f.theta_deg <= cone_minus_margin_deg + 1e-6,
+                "{at}: commanded angle {} deg",
+                f.theta_deg
+            );
+        }
+    }
+    // Every finger pushes in every period, none above the limit, every applied force the
+    // margin inside its cone (to the part's turn within a period).
+    assert!(
+        least_normal_n > 0.5,
+        "least normal force {least_normal_n} N"
+    );
+    assert!(
+        most_normal_n <= limit_n + 1e-6,
+        "largest normal force {most_normal_n} N > {limit_n} N"
+    );
+    assert!(
+        widest_deg <= cone_minus_margin_deg + 1e-3,
+        "widest friction angle {widest_deg} deg > {cone_minus_margin_deg} deg"
+    );
+    // At the target from 0.5 s on: y within 1 mm, x within 1 mm, phi within 1 mrad.
+    for r in rows.iter().filter(|r| r.t_s >= 0.5) {
+        let s = r.state();
+        assert!(
+            (s[0] - target[0]).abs() < 1e-3
+                && (s[2] - target[2]).abs() < 1e-3
+                && (s[4] - target[4]).abs() < 1e-3,
+            "t = {} s: {s:?}",
+            r.t_s
+        );
+    }
+    // The bottom finger is at its limit at the end: the load is more than it can carry alone.
+    let last = rows.last().unwrap();
+    let bottom = last.finger(0).unwrap();
+    let n = rotate(scenario.contacts[0].normal, last.phi_rad);
+    let bottom_n = n[0] * bottom.applied_n[0] + n[1] * bottom.applied_n[1];
+    assert!(
+        (bottom_n - limit_n).abs() < 1e-2,
+        "bottom finger {bottom_n} N"
+    );
+}
+
+#[test]
+fn a_controller_of_another_finger_count_is_refused_and_the_plant_does_not_carry_on() {
+    let dir = Scratch::new("tripod-mismatch");
+    // rt-loop runs the two-finger paper scenario, the plant the three-finger tripod: the
+    // controller refuses the plant's first sample, naming both counts.
+    let (c, p) = pair(&paper(), &tripod(), &dir.0);
+    assert!(!c.status.success(), "rt-loop: {}", describe(c.status, &c));
+    let err = String::from_utf8_lossy(&c.stderr);
+    assert!(
+        err.contains("this side's scenario has 2 contacts, peer sent n_contacts = 3"),
+        "{err}"
+    );
+    assert!(!p.status.success(), "plant-sim: {}", describe(p.status, &p));
+}
