@@ -68,8 +68,8 @@ MAX_RUN_ID_LEN = 64
 TOPOLOGY_ENV = "GRASP_IPC_TOPOLOGY"
 """Selects the :class:`Topology` when a link opens: unset or ``one-host``, or ``tunnel``."""
 # The port limits of the tunnel topology, as ipc/src/link.rs has them (TUNNEL_MAX_WRITERS,
-# TUNNEL_MAX_READERS, TUNNEL_MAX_NODES, TUNNEL_LINGER); checked against protocol-layout.json when
-# it lists them (check_layout).
+# TUNNEL_MAX_READERS, TUNNEL_MAX_NODES, TUNNEL_LINGER); checked against the constants of
+# protocol-layout.json (check_layout, at start-up and in the tests).
 TUNNEL_MAX_WRITERS = 2
 TUNNEL_MAX_READERS = 2
 TUNNEL_MAX_NODES = 2
@@ -404,21 +404,16 @@ def check_layout(layout: dict[str, Any]) -> list[str]:
     expect("kinds.command", KIND_COMMAND, layout["kinds"]["command"])
     expect("version_override_env", VERSION_OVERRIDE_ENV, layout["version_override_env"])
     expect("run_id.max_len", MAX_RUN_ID_LEN, layout["run_id"]["max_len"])
-    flags: dict[str, Any] = {
-        "contact1_touching": TOUCHING[0],
-        "contact2_touching": TOUCHING[1],
-        "contact1_slipping": SLIPPING[0],
-        "contact2_slipping": SLIPPING[1],
-        "touching": list(TOUCHING),
-        "slipping": list(SLIPPING),
+    flags: dict[str, int] = {f"contact{i + 1}_touching": bit for i, bit in enumerate(TOUCHING)}
+    flags |= {f"contact{i + 1}_slipping": bit for i, bit in enumerate(SLIPPING)}
+    flags |= {
         "touching_shift": TOUCHING_SHIFT,
         "slipping_shift": SLIPPING_SHIFT,
         "end_of_run": END_OF_RUN,
     }
     expect("contact_flags", flags, layout["contact_flags"])
-    expect("fingers", {"min": MIN_FINGERS, "max": MAX_FINGERS}, layout.get("fingers"))
     expect("command_flags.safe_hold", SAFE_HOLD_FLAG, layout["command_flags"]["safe_hold"])
-    constants: dict[str, int] = {
+    constants: dict[str, int | str] = {
         "max_writers": MAX_WRITERS,
         "max_readers": MAX_READERS,
         "max_nodes": MAX_NODES,
@@ -430,18 +425,15 @@ def check_layout(layout: dict[str, Any]) -> list[str]:
         "peer_left_event": PEER_LEFT_EVENT,
         "peer_dead_event": PEER_DEAD_EVENT,
         "event_id_max_value": EVENT_ID_MAX,
-    }
-    # Listed in the layout by later versions of it; checked when they are there.
-    optional = {
+        "min_fingers": MIN_FINGERS,
+        "max_fingers": MAX_FINGERS,
+        "topology_env": TOPOLOGY_ENV,
         "tunnel_max_writers": TUNNEL_MAX_WRITERS,
         "tunnel_max_readers": TUNNEL_MAX_READERS,
         "tunnel_max_nodes": TUNNEL_MAX_NODES,
         "tunnel_linger_ms": round(TUNNEL_LINGER_S * 1000),
     }
-    constants |= {k: v for k, v in optional.items() if k in layout["constants"]}
     expect("constants", constants, layout["constants"])
-    if "topology_env" in layout:
-        expect("topology_env", TOPOLOGY_ENV, layout["topology_env"])
     expect("types", sorted(_STRUCTS), sorted(layout["types"]))
     for type_name, spec in layout["types"].items():
         struct: Any = _STRUCTS.get(type_name)

@@ -77,14 +77,10 @@ def test_the_services_it_creates_are_those_of_the_layout(monkeypatch: pytest.Mon
 
 
 def tunnel_limits() -> tuple[int, int, int]:
-    """The tunnel topology's writers, readers and nodes: from protocol-layout.json when it lists
-    them, else the Python constants (protocol.py, taken from ipc/src/link.rs)."""
+    """The tunnel topology's writers, readers and nodes, as protocol-layout.json has them from
+    ipc/src/link.rs."""
     c = p.load_layout()["constants"]
-    return (
-        c.get("tunnel_max_writers", p.TUNNEL_MAX_WRITERS),
-        c.get("tunnel_max_readers", p.TUNNEL_MAX_READERS),
-        c.get("tunnel_max_nodes", p.TUNNEL_MAX_NODES),
-    )
+    return (c["tunnel_max_writers"], c["tunnel_max_readers"], c["tunnel_max_nodes"])
 
 
 @pytest.mark.parametrize("topology", ["one-host", "tunnel", None])

@@ -94,10 +94,15 @@ def test_a_drifted_layout_is_reported_field_by_field() -> None:
     assert any(m.startswith("contact_flags") for m in problems), problems
 
 
-def test_the_tunnel_limits_are_checked_when_the_layout_lists_them() -> None:
+def test_the_tunnel_limits_and_finger_range_are_the_layouts() -> None:
+    c = p.load_layout()["constants"]
+    assert (c["tunnel_max_writers"], c["tunnel_max_readers"], c["tunnel_max_nodes"]) == (
+        p.Topology.TUNNEL.limits()
+    )
+    assert c["tunnel_linger_ms"] == p.TUNNEL_LINGER_S * 1000
+    assert c["topology_env"] == p.TOPOLOGY_ENV
+    assert (c["min_fingers"], c["max_fingers"]) == (p.MIN_FINGERS, p.MAX_FINGERS)
     layout = copy.deepcopy(p.load_layout())
-    layout["constants"]["tunnel_max_writers"] = p.TUNNEL_MAX_WRITERS
-    assert p.check_layout(layout) == []
     layout["constants"]["tunnel_max_writers"] = 3
     assert any(m.startswith("constants") for m in p.check_layout(layout))
 
