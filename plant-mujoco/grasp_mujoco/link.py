@@ -4,7 +4,8 @@ Publishes :class:`~grasp_mujoco.protocol.SensorSample` on ``grasp/<run_id>/senso
 :class:`~grasp_mujoco.protocol.CommandSample` on ``grasp/<run_id>/command``, notifies
 ``grasp/<run_id>/sensor_event`` after every send and (in the event wait mode) listens on
 ``grasp/<run_id>/command_event``. Services are opened or created with exactly the settings of
-ipc/src/link.rs, so either side may start first.
+ipc/src/link.rs, so either side may start first; ``GRASP_IPC_TOPOLOGY=tunnel`` gives them the
+port limits of grasp-ipc's tunnel topology (the peer behind an iceoryx2 link tunnel).
 """
 
 from __future__ import annotations
@@ -107,14 +108,66 @@ def _has_dead_foreign_node(service: Any, own: Any) -> bool:
     )
 
 
+def open_pubsub(
+    node: Any,
+    name: iox2.ServiceName,
+    payload: type[ctypes.Structure],
+    buffer: int,
+    topology: p.Topology,
+) -> Any:
+    """Opens or creates a publish-subscribe service with the settings of ipc/src/link.rs."""
+    writers, readers, nodes = topology.limits()
+    return (
+        node.service_builder(name)
+        .publish_subscribe(payload)
+        .max_publishers(writers)
+        .max_subscribers(readers)
+        .max_nodes(nodes)
+        .history_size(p.HISTORY_SIZE)
+        .subscriber_max_buffer_size(buffer)
+        .subscriber_max_borrowed_samples(p.SUBSCRIBER_MAX_BORROWED_SAMPLES)
+        .enable_safe_overflow(True)
+        .open_or_create()
+    )
+
+
+def open_event(node: Any, name: iox2.ServiceName, topology: p.Topology) -> Any:
+    """Opens or creates an event service with the settings of ipc/src/link.rs."""
+    writers, readers, nodes = topology.limits()
+    return (
+        node.service_builder(name)
+        .event()
+        .max_notifiers(writers)
+        .max_listeners(readers)
+        .max_nodes(nodes)
+        .event_id_max_value(p.EVENT_ID_MAX)
+        .disable_notifier_created_event()
+        .notifier_dropped_event(iox2.EventId.new(p.PEER_LEFT_EVENT))
+        .notifier_dead_event(iox2.EventId.new(p.PEER_DEAD_EVENT))
+        .disable_deadline()
+        .open_or_create()
+    )
+
+
 class PlantLink:
     """The plant side: publishes sensor samples, subscribes commands."""
 
-    def __init__(self, run_id: str, wait: WaitMode) -> None:
+    def __init__(self, run_id: str, wait: WaitMode, n_fingers: int) -> None:
+        """Opens the plant's end of run ``run_id``; commands for another number of fingers than
+        ``n_fingers`` (the scenario's contacts) are refused."""
         validate_run_id(run_id)
+        if not p.MIN_FINGERS <= n_fingers <= p.MAX_FINGERS:
+            raise LinkError(
+                f"a plant has {p.MIN_FINGERS} to {p.MAX_FINGERS} fingers, not {n_fingers}"
+            )
         self.run_id = run_id
+        self.n_fingers = n_fingers
         self.wait = wait
         self.version_override = version_override_from_env()
+        try:
+            self.topology = p.Topology.from_env()
+        except ValueError as e:
+            raise LinkError(str(e)) from None
         self.peer_seen = False
         cleanup_dead_nodes()
         self.node = (
@@ -123,10 +176,18 @@ class PlantLink:
             .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
             .create(iox2.ServiceType.Ipc)
         )
-        self.tx_service = self._pubsub("sensor", p.SensorSample, p.SENSOR_BUFFER_SIZE)
-        self.rx_service = self._pubsub("command", p.CommandSample, p.COMMAND_BUFFER_SIZE)
-        self.tx_event = self._event("sensor_event")
-        self.rx_event = self._event("command_event")
+        try:
+            self.tx_service = self._pubsub("sensor", p.SensorSample, p.SENSOR_BUFFER_SIZE)
+            self.rx_service = self._pubsub("command", p.CommandSample, p.COMMAND_BUFFER_SIZE)
+            self.tx_event = self._event("sensor_event")
+            self.rx_event = self._event("command_event")
+        except Exception as e:  # iceoryx2's open errors: the peer created other settings
+            writers, readers, nodes = self.topology.limits()
+            raise LinkError(
+                f"opening the services of run {run_id} failed: {e} (this side asks for "
+                f"{writers} writers, {readers} readers and {nodes} nodes per service, the "
+                f"{self.topology.value} topology of {p.TOPOLOGY_ENV})"
+            ) from None
         # The listener before the subscriber: once the peer sees our subscriber, our listener
         # exists too.
         self.listener = (
@@ -146,33 +207,10 @@ class PlantLink:
         return iox2.ServiceName.new(f"grasp/{self.run_id}/{topic}")
 
     def _pubsub(self, topic: str, payload: type[ctypes.Structure], buffer: int) -> Any:
-        return (
-            self.node.service_builder(self._name(topic))
-            .publish_subscribe(payload)
-            .max_publishers(p.MAX_WRITERS)
-            .max_subscribers(p.MAX_READERS)
-            .max_nodes(p.MAX_NODES)
-            .history_size(p.HISTORY_SIZE)
-            .subscriber_max_buffer_size(buffer)
-            .subscriber_max_borrowed_samples(p.SUBSCRIBER_MAX_BORROWED_SAMPLES)
-            .enable_safe_overflow(True)
-            .open_or_create()
-        )
+        return open_pubsub(self.node, self._name(topic), payload, buffer, self.topology)
 
     def _event(self, topic: str) -> Any:
-        return (
-            self.node.service_builder(self._name(topic))
-            .event()
-            .max_notifiers(p.MAX_WRITERS)
-            .max_listeners(p.MAX_READERS)
-            .max_nodes(p.MAX_NODES)
-            .event_id_max_value(p.EVENT_ID_MAX)
-            .disable_notifier_created_event()
-            .notifier_dropped_event(iox2.EventId.new(p.PEER_LEFT_EVENT))
-            .notifier_dead_event(iox2.EventId.new(p.PEER_DEAD_EVENT))
-            .disable_deadline()
-            .open_or_create()
-        )
+        return open_event(self.node, self._name(topic), self.topology)
 
     @property
     def outgoing_version(self) -> int:
@@ -180,7 +218,11 @@ class PlantLink:
         return p.PROTOCOL_VERSION if self.version_override is None else self.version_override
 
     def close(self) -> None:
-        """Releases the ports (writer first), the services, then the node."""
+        """Releases the ports (writer first), the services, then the node. Under the tunnel
+        topology the ports stay for :data:`~grasp_mujoco.protocol.TUNNEL_LINGER_S` first, so the
+        tunnel forwards what is still on the services (as grasp-ipc's links do)."""
+        if self.topology.linger_s > 0.0 and getattr(self, "publisher", None) is not None:
+            time.sleep(self.topology.linger_s)
         for name in (
             "publisher",
             "subscriber",
@@ -263,7 +305,7 @@ class PlantLink:
         value = p.CommandSample.from_buffer_copy(sample.payload().contents)
         sample.delete()
         try:
-            p.validate_command(value)
+            p.validate_command(value, self.n_fingers)
         except p.DecodeError as e:
             raise Refused(e) from None
         return value

@@ -19,10 +19,11 @@ from typing import IO, Any
 
 import iceoryx2 as iox2
 import pytest
-from conftest import PACKAGE, PAPER, ROOT, rust_bin
+from conftest import PACKAGE, PAPER, ROOT, TRIPOD, rust_bin
 
 from grasp_mujoco import protocol as p
 from grasp_mujoco import records
+from grasp_mujoco.link import open_event, open_pubsub
 
 LAUNCHER = PACKAGE / "plant-mujoco"
 LIMIT_S = 120.0
@@ -109,8 +110,9 @@ def plant(
     rid: str,
     *extra: str,
     e: dict[str, str] | None = None,
+    scenario: Path = PAPER,
 ) -> Proc:
-    argv = [str(LAUNCHER), str(PAPER), "--run-id", rid, "--out", str(dir / label), *extra]
+    argv = [str(LAUNCHER), str(scenario), "--run-id", rid, "--out", str(dir / label), *extra]
     proc = Proc(dir, label, argv, e or env())
     procs.append(proc)
     return proc
@@ -370,3 +372,164 @@ def test_the_command_line_refuses_what_it_cannot_do(tmp_path: Path) -> None:
         r = subprocess.run([str(LAUNCHER), *args], env=env(), capture_output=True, text=True)
         assert r.returncode == code, (args, r.stderr)
         assert text in r.stderr, r.stderr
+
+
+class ControllerStub:
+    """The controller's end of a run's services, opened from Python with the settings of
+    ipc/src/link.rs: a controller that answers with whatever command a test makes."""
+
+    def __init__(self, rid: str) -> None:
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new(f"grasp-controller-{rid}"))
+            .create(iox2.ServiceType.Ipc)
+        )
+        one = p.Topology.ONE_HOST
+
+        def name(topic: str) -> iox2.ServiceName:
+            return iox2.ServiceName.new(f"grasp/{rid}/{topic}")
+
+        sensor = open_pubsub(self.node, name("sensor"), p.SensorSample, p.SENSOR_BUFFER_SIZE, one)
+        command = open_pubsub(
+            self.node, name("command"), p.CommandSample, p.COMMAND_BUFFER_SIZE, one
+        )
+        self.services = [sensor, command]
+        self.events = [
+            open_event(self.node, name(t), one) for t in ("sensor_event", "command_event")
+        ]
+        self.subscriber = sensor.subscriber_builder().buffer_size(p.SENSOR_BUFFER_SIZE).create()
+        self.notifier = (
+            self.events[1].notifier_builder().default_event_id(iox2.EventId.new(1)).create()
+        )
+        self.publisher = command.publisher_builder().max_loaned_samples(1).create()
+
+    def receive(self, timeout_s: float) -> p.SensorSample:
+        until = time.monotonic() + timeout_s
+        while time.monotonic() < until:
+            self.publisher.update_connections()
+            sample = self.subscriber.receive()
+            if sample is not None:
+                value = p.SensorSample.from_buffer_copy(sample.payload().contents)
+                sample.delete()
+                return value
+            time.sleep(0.001)
+        pytest.fail(f"no sensor sample within {timeout_s} s")
+
+    def send(self, c: p.CommandSample) -> None:
+        self.publisher.loan_uninit().write_payload(c).send()
+        self.notifier.notify()
+
+    def close(self) -> None:
+        for obj in (self.publisher, self.notifier, self.subscriber, *self.events, *self.services):
+            if hasattr(obj, "delete"):
+                obj.delete()
+        del self.node
+
+
+def test_a_command_for_another_number_of_fingers_ends_the_run(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    rid = run_id("count")
+    pl = plant(procs, tmp_path, "p", rid, scenario=TRIPOD)
+    stub = ControllerStub(rid)
+    try:
+        s = stub.receive(30.0)
+        # The tripod plant says it has three contacts, all touching at the start.
+        assert (s.seq, s.n_contacts, s.header.version) == (0, 3, p.PROTOCOL_VERSION)
+        assert s.contact_flags == p.TOUCHING[0] | p.TOUCHING[1] | p.TOUCHING[2]
+        c = p.CommandSample()
+        c.header.magic, c.header.version, c.header.kind = p.MAGIC, p.PROTOCOL_VERSION, 2
+        c.seq = s.seq
+        c.n_fingers = 2
+        c.forces_n[1] = 1.0
+        stub.send(c)
+        assert pl.wait(30.0) == 3, pl.stderr()
+    finally:
+        stub.close()
+    err = pl.stderr()
+    assert "finger count mismatch" in err and "n_fingers = 2" in err and "3 contacts" in err, err
+    assert not (tmp_path / "p" / "plant-summary.json").exists()
+
+
+def test_under_the_tunnel_topology_both_sides_open_the_same_services(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    # iceoryx2 refuses to open a service that admits fewer ports than the opener asks for, so
+    # each side starts first once: a plant asking for more than rt-loop created, or the other
+    # way round, fails at open.
+    tunnel = {**env(), p.TOPOLOGY_ENV: "tunnel"}
+    for first in ("rt-loop", "plant"):
+        rid = run_id(f"tunnel-{first}")
+        if first == "rt-loop":
+            ctl = rt_loop(procs, tmp_path, f"rt-{first}", rid, e=tunnel)
+            wait_for_node(f"grasp-controller-{rid}")
+            pl = plant(procs, tmp_path, f"p-{first}", rid, "--duration-s", "0.2", e=tunnel)
+        else:
+            pl = plant(procs, tmp_path, f"p-{first}", rid, "--duration-s", "0.2", e=tunnel)
+            wait_for_node(f"grasp-plant-{rid}")
+            ctl = rt_loop(procs, tmp_path, f"rt-{first}", rid, e=tunnel)
+        pl.wait_ok()
+        ctl.wait_ok()
+        assert read_json(tmp_path / f"p-{first}" / "plant-summary.json")["cycles"] == 200
+        assert read_json(tmp_path / f"rt-{first}.json")["end"] == "EndOfRun"
+    # Without the variable on the plant's side, a tunnel rt-loop's services admit what the
+    # plant asks for, but a tunnel plant cannot open a one-host rt-loop's.
+    rid = run_id("tunnel-mixed")
+    ctl = rt_loop(procs, tmp_path, "rt-mixed", rid)
+    wait_for_node(f"grasp-controller-{rid}")
+    pl = plant(procs, tmp_path, "p-mixed", rid, e=tunnel)
+    assert pl.wait(30.0) != 0
+    assert "DoesNotSupportRequestedAmountOfPublishers" in pl.stderr(), pl.stderr()
+    assert "the tunnel topology of GRASP_IPC_TOPOLOGY" in pl.stderr(), pl.stderr()
+    ctl.close()
+
+
+def test_rt_loop_refuses_a_plant_with_another_number_of_contacts(
+    tmp_path: Path, procs: list[Proc]
+) -> None:
+    rid = run_id("count-rt")
+    ctl = rt_loop(procs, tmp_path, "rt", rid)
+    pl = plant(procs, tmp_path, "p", rid, "--controller-loss-timeout-s", "1", scenario=TRIPOD)
+    code = ctl.wait()
+    err = ctl.stderr()
+    assert code == 4, err
+    assert "finger count mismatch" in err and "2 contacts" in err and "n_contacts = 3" in err, err
+    assert pl.wait() != 0
+
+
+def test_grasp_demo_runs_the_tripod_against_the_mujoco_plant(tmp_path: Path) -> None:
+    out = tmp_path / "tripod"
+    r = subprocess.run(
+        [str(rust_bin("grasp-demo")), str(TRIPOD), "--plant", "mujoco", "--out", str(out)],
+        env={**env(), "GRASP_PLANT_MUJOCO": str(LAUNCHER)},
+        capture_output=True,
+        text=True,
+        timeout=LIMIT_S,
+    )
+    assert r.returncode == 0, r.stderr[-4000:]
+    s = read_json(out / "summary.json")
+    assert s["plant"] == "mujoco"
+    o = s["optimized"]
+    assert o["policy"] == "least-squeeze" and o["cycles"] == 3000
+    # Three fingers lift the part 0.1 m against the 9 N spring force and hold it there.
+    assert o["settling_time_s"] is not None and o["settling_time_s"] < 0.5
+    x, _, y, _, phi, _ = o["final_state"]
+    assert abs(x) < 1e-3 and abs(y - 0.1) < 1e-3 and abs(phi) < 1e-2
+    assert o["pulling_periods"] == 0
+    cone = 26.565
+    assert [round(a, 2) for a in o["final_friction_angles_deg"][1:]] == [round(cone - 2.0, 2)] * 2
+    rows_ = rows(out / "optimized" / "trajectory.csv")
+    # Finger 1 pushes up all along; once the part has settled, all three touch and none slips.
+    assert all(row["touching1"] == "1" and row["slipping1"] == "0" for row in rows_)
+    held = [row for row in rows_ if float(row["t_s"]) >= 0.2]
+    for i in (1, 2, 3):
+        assert all(row[f"touching{i}"] == "1" and row[f"slipping{i}"] == "0" for row in held), i
+    # Finger 3's columns are filled, those of fingers 4 to 6 empty.
+    assert all(rows_[-1][c] != "" for c in records.TRAJECTORY_COLUMNS[32:42])
+    assert all(rows_[-1][c] == "" for c in records.TRAJECTORY_COLUMNS[42:])
+    m = read_json(out / "optimized" / "mujoco.json")
+    assert len(m["contact_losses"]) == 3 and m["contact_losses"][0] == 0
+    # LQR alone (equilibrating forces only) cannot hold the part: it sinks.
+    assert abs(s["unoptimized"]["final_state"][2] - 0.1) > 0.01
+    for f in s["figures"]:
+        assert Path(f).exists(), f
