@@ -173,7 +173,7 @@ pub enum Topology {
     #[default]
     OneHost,
     /// The peer is on another host behind an iceoryx2 link tunnel
-    /// (`iox2-link-tunnel-zenoh`), which holds a writer and a reader of its own on every
+    /// (grasp-tunnel, `tunnel/`), which holds a writer and a reader of its own on every
     /// service: two writers, two readers and two nodes per service (the local process and
     /// the tunnel).
     Tunnel,

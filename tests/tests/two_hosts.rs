@@ -1,9 +1,10 @@
 //! Controller and plant on two hosts through iceoryx2's Zenoh link tunnel (`scripts/two-hosts`):
 //! two network namespaces joined by a veth pair, each with private /dev/shm and /tmp/iceoryx2,
 //! made and removed by the script. Needs root and network namespaces: where they cannot be made
-//! the script says so and these tests fail (they never skip). Needs the tunnel, built by
-//! `scripts/tunnel-build`. Built only with the `two-hosts` feature: `bash scripts/test-two-hosts`
-//! builds the tunnel and runs these (scripts/test does not: the tunnel takes ~20 CPU-minutes).
+//! the script says so and these tests fail (they never skip). Needs the tunnel, grasp-tunnel
+//! (`tunnel/`), built by `scripts/tunnel-build`. Built only with the `two-hosts` feature:
+//! `bash scripts/test-two-hosts` (the end of `scripts/test`) waits for the tunnel's build and
+//! runs these.
 //!
 //! The figures (round trip, tunnel CPU, outage times) are printed, never asserted: the machine
 //! is shared.
@@ -203,15 +204,17 @@ fn a_peer_with_another_protocol_version_is_refused_across_the_tunnel() {
     let dir = Scratch::new("two-hosts-version");
     let out = dir.join("run");
     let scenario = paper();
+    let ours = grasp_ipc::PROTOCOL_VERSION;
+    let theirs = ours.wrapping_add(1);
     two_hosts(&[
         "version",
         scenario.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--peer-version",
+        &theirs.to_string(),
     ]);
     let log = String::from_utf8_lossy(&read(&out.join("rt-loop.log"))).into_owned();
-    assert!(
-        log.contains("protocol version mismatch: this build speaks 1, peer sent 2"),
-        "{log}"
-    );
+    let expected = format!("protocol version mismatch: this build speaks {ours}, peer sent {theirs}");
+    assert!(log.contains(&expected), "expected {expected:?} in:\n{log}");
 }
