@@ -119,6 +119,12 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
     );
 }
 
+/// The control rate of the fault runs: the paper scenario at 250 Hz, not 1 kHz. On this shared
+/// 2-core VM the 1 kHz runs miss most deadlines whatever the transport (the one-host run as
+/// well as the two-host one, see the README, Two hosts), and a run whose commands are late
+/// without a fault cannot show the hold and the resume of one.
+const FAULT_RATE_HZ: &str = "250";
+
 /// One real-time run across the tunnel with fault `kind` 1.5 s in; checks that the plant's
 /// command timeout held the last command, rt-loop's watchdog went to the safe hold, both
 /// resumed, no contact was lost and the run ended normally.
@@ -133,6 +139,8 @@ fn fault_run(kind: &str) {
         scenario.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--rate-hz",
+        FAULT_RATE_HZ,
     ]);
     let p = plant_summary(&out.join("plant-summary.json"));
     let r = rt_report(&out.join("rt-report.json"));
@@ -181,19 +189,16 @@ fn fault_run(kind: &str) {
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn tunnel_killed_on_the_controller_host_plant_holds_controller_holds_both_resume() {
     fault_run("tunnel-kill-a");
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn tunnel_killed_on_the_plant_host_plant_holds_controller_holds_both_resume() {
     fault_run("tunnel-kill-b");
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn link_cut_for_200_ms_plant_holds_controller_holds_both_resume() {
     fault_run("link-cut");
 }
