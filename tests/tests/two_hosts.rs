@@ -220,6 +220,7 @@ fn a_peer_with_another_protocol_version_is_refused_across_the_tunnel() {
         &theirs.to_string(),
     ]);
     let log = String::from_utf8_lossy(&read(&out.join("rt-loop.log"))).into_owned();
-    let expected = format!("protocol version mismatch: this build speaks {ours}, peer sent {theirs}");
+    let expected =
+        format!("protocol version mismatch: this build speaks {ours}, peer sent {theirs}");
     assert!(log.contains(&expected), "expected {expected:?} in:\n{log}");
 }

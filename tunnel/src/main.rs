@@ -13,8 +13,8 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use iceoryx2::port::listener::Listener;
-use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_backend::AllowList;
@@ -231,7 +231,9 @@ impl Counts {
 fn run(cli: &Cli) -> Result<(), Error> {
     let config = iceoryx2_config(cli)?;
     let mut tunnel = create_tunnel(cli, &config)?;
-    let wake = tunnel.listener().map_err(|e| Error::Wake(format!("{e:?}")))?;
+    let wake = tunnel
+        .listener()
+        .map_err(|e| Error::Wake(format!("{e:?}")))?;
     let listeners = open_listeners(tunnel.node(), &cli.listener)?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
@@ -296,10 +298,9 @@ fn run(cli: &Cli) -> Result<(), Error> {
         drain(&wake);
         listeners.iter().for_each(drain);
         let t = Instant::now();
-        if let Err(e) = tunnel.propagate() {
+        // The link logs a failing bridge itself (once per failure); here it is only counted.
+        if tunnel.propagate().is_err() {
             counts.failed_propagations += 1;
-            // Once per failure kind and bridge the link itself logs it; here only counted.
-            let _ = e;
         }
         counts.wakeups += 1;
         counts.propagate_ns += t.elapsed().as_nanos();
