@@ -119,10 +119,10 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
     );
 }
 
-/// The control rate of the fault runs: the paper scenario at 250 Hz, not 1 kHz. On this shared
-/// 2-core VM the 1 kHz runs miss most deadlines whatever the transport (the one-host run as
-/// well as the two-host one, see the README, Two hosts), and a run whose commands are late
-/// without a fault cannot show the hold and the resume of one.
+/// The control rate of the fault runs: the paper scenario at 250 Hz, not 1 kHz. At 1 kHz the
+/// tunnel's discoveries (milliseconds each) make some commands late without any fault, and on
+/// this shared 2-core VM under load most of them (see the README, Two hosts): a run whose
+/// commands are late without a fault cannot show the hold and the resume of one.
 const FAULT_RATE_HZ: &str = "250";
 
 /// One real-time run across the tunnel with fault `kind` 1.5 s in; checks that the plant's
