@@ -1,9 +1,10 @@
 //! Controller and plant on two hosts through iceoryx2's Zenoh link tunnel (`scripts/two-hosts`):
 //! two network namespaces joined by a veth pair, each with private /dev/shm and /tmp/iceoryx2,
 //! made and removed by the script. Needs root and network namespaces: where they cannot be made
-//! the script says so and these tests fail (they never skip). Needs the tunnel, built by
-//! `scripts/tunnel-build`. Built only with the `two-hosts` feature: `bash scripts/test-two-hosts`
-//! builds the tunnel and runs these (scripts/test does not: the tunnel takes ~20 CPU-minutes).
+//! the script says so and these tests fail (they never skip). Needs the tunnel, grasp-tunnel
+//! (`tunnel/`), built by `scripts/tunnel-build`. Built only with the `two-hosts` feature:
+//! `bash scripts/test-two-hosts` (the end of `scripts/test`) waits for the tunnel's build and
+//! runs these.
 //!
 //! The figures (round trip, tunnel CPU, outage times) are printed, never asserted: the machine
 //! is shared.
@@ -118,6 +119,12 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
     );
 }
 
+/// The control rate of the fault runs: the paper scenario at 250 Hz, not 1 kHz. At 1 kHz the
+/// tunnel's discoveries (milliseconds each) make some commands late without any fault, and on
+/// this shared 2-core VM under load most of them (see the README, Two hosts): a run whose
+/// commands are late without a fault cannot show the hold and the resume of one.
+const FAULT_RATE_HZ: &str = "250";
+
 /// One real-time run across the tunnel with fault `kind` 1.5 s in; checks that the plant's
 /// command timeout held the last command, rt-loop's watchdog went to the safe hold, both
 /// resumed, no contact was lost and the run ended normally.
@@ -132,6 +139,8 @@ fn fault_run(kind: &str) {
         scenario.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--rate-hz",
+        FAULT_RATE_HZ,
     ]);
     let p = plant_summary(&out.join("plant-summary.json"));
     let r = rt_report(&out.join("rt-report.json"));
@@ -180,19 +189,16 @@ fn fault_run(kind: &str) {
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn tunnel_killed_on_the_controller_host_plant_holds_controller_holds_both_resume() {
     fault_run("tunnel-kill-a");
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn tunnel_killed_on_the_plant_host_plant_holds_controller_holds_both_resume() {
     fault_run("tunnel-kill-b");
 }
 
 #[test]
-#[ignore = "at 1 kHz the upstream tunnel CLI does not keep up on this machine (one discovery per wake-up, about 2.5 ms of CPU per sample and tunnel: 2991 of 3000 commands late); run with --ignored"]
 fn link_cut_for_200_ms_plant_holds_controller_holds_both_resume() {
     fault_run("link-cut");
 }
@@ -203,15 +209,18 @@ fn a_peer_with_another_protocol_version_is_refused_across_the_tunnel() {
     let dir = Scratch::new("two-hosts-version");
     let out = dir.join("run");
     let scenario = paper();
+    let ours = grasp_ipc::PROTOCOL_VERSION;
+    let theirs = ours.wrapping_add(1);
     two_hosts(&[
         "version",
         scenario.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--peer-version",
+        &theirs.to_string(),
     ]);
     let log = String::from_utf8_lossy(&read(&out.join("rt-loop.log"))).into_owned();
-    assert!(
-        log.contains("protocol version mismatch: this build speaks 2, peer sent 1"),
-        "{log}"
-    );
+    let expected =
+        format!("protocol version mismatch: this build speaks {ours}, peer sent {theirs}");
+    assert!(log.contains(&expected), "expected {expected:?} in:\n{log}");
 }
