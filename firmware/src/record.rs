@@ -8,6 +8,9 @@
 //!   `theta_rad[0..2]`; word 13 packs `source | status << 8 | force_limited << 16`. A refused
 //!   step has zero float words and word 13 = `0xFF00_0000 | error code` (see [`encode`]).
 //! * The digest of a run is FNV-1a (64-bit) over the little-endian bytes of all records in order.
+//! * K fingers ([`encode_k`], the three-finger run of `src/tripod.rs`): the same layout with
+//!   `3 R + 2 = 6 K + 2` words: `forces_n[0..2K]`, `equilibrating_n[0..2K]`, `k_n`,
+//!   `theta_before_rad[0..K]`, `theta_rad[0..K]`, then the flags word.
 
 use grasp_core::controller::{ControlOutput, StepError};
 
@@ -48,9 +51,20 @@ pub fn state(table: &[u8], i: usize) -> Option<[f32; 6]> {
     Some(out)
 }
 
-/// The record of one step's result.
+/// The record of one two-finger step's result.
 pub fn encode(result: &Result<ControlOutput<f32>, StepError>) -> [u32; WORDS] {
-    let mut w = [0u32; WORDS];
+    encode_k(result)
+}
+
+/// Words in the record of a three-finger step ([`encode_k`]).
+pub const WORDS_3: usize = 20;
+
+/// The record of one K-finger step's result: `W = 3 R + 2` words (checked at compile time).
+pub fn encode_k<const K: usize, const R: usize, const W: usize>(
+    result: &Result<ControlOutput<f32, K, R>, StepError>,
+) -> [u32; W] {
+    const { assert!(R == 2 * K && W == 3 * R + 2, "W must be 3R + 2 = 6K + 2") };
+    let mut w = [0u32; W];
     match result {
         Ok(o) => {
             let floats = o
@@ -63,7 +77,7 @@ pub fn encode(result: &Result<ControlOutput<f32>, StepError>) -> [u32; WORDS] {
             for (dst, v) in w.iter_mut().zip(floats) {
                 *dst = v.to_bits();
             }
-            w[WORDS - 1] = u32::from(o.source as u8)
+            w[W - 1] = u32::from(o.source as u8)
                 | u32::from(o.status as u8) << 8
                 | u32::from(o.force_limited) << 16;
         }
@@ -73,7 +87,7 @@ pub fn encode(result: &Result<ControlOutput<f32>, StepError>) -> [u32; WORDS] {
                 StepError::NonFiniteOutput => 0x20,
                 StepError::Distribution(_) => 0x30,
             };
-            w[WORDS - 1] = 0xFF00_0000 | code;
+            w[W - 1] = 0xFF00_0000 | code;
         }
     }
     w
@@ -104,7 +118,7 @@ impl Fnv1a64 {
     }
 
     /// Hashes a record as its little-endian bytes.
-    pub fn record(&mut self, words: &[u32; WORDS]) {
+    pub fn record(&mut self, words: &[u32]) {
         for w in words {
             self.bytes(&w.to_le_bytes());
         }

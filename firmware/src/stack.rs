@@ -4,13 +4,13 @@
 //! the call, and finds the lowest word that no longer holds the pattern: the call's stack use
 //! (its own frame and everything it called) is the distance from the stack pointer at the call
 //! to that word. A value that happens to equal the pattern at the deepest point would hide up to
-//! one word; the painted depth [`PAINT_BYTES`] is four times the 1 KiB budget, so an overrun is
-//! seen rather than wrapped.
+//! one word; the painted depth [`PAINT_BYTES`] is eight times the two-finger step's 1 KiB budget
+//! and twice the three-finger step's 4 KiB, so an overrun is seen rather than wrapped.
 
 /// The paint.
 pub const PATTERN: u32 = 0x5A5A_C3C3;
 /// How deep below the stack pointer the paint reaches, bytes.
-pub const PAINT_BYTES: usize = 4096;
+pub const PAINT_BYTES: usize = 8192;
 /// Lowest address the paint may touch: well above `.data`/`.bss` at the start of RAM
 /// (`memory.x`: RAM at 0x2000_0000, 4 MiB; the stack starts at its top).
 const PAINT_FLOOR: usize = 0x2001_0000;

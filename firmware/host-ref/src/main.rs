@@ -16,6 +16,11 @@
 //!     the whole PIL image: flash, static RAM, sections, double-precision routines
 //! host-ref trace --elf grasp-fw-pil.elf --log exec.log --prefix pil_
 //!     as above, for the PIL image in a closed-loop run (keys prefixed)
+//! host-ref tripod --log fw-tripod.txt
+//!     the three-finger firmware's records (`grasp-fw-tripod`) against the same closed loop and
+//!     min-max steps run on the host (`src/tripod.rs`): bit for bit, and what the loop did
+//! host-ref trace --elf grasp-fw-tripod-count.elf --log exec.log --prefix k3_ls_ --split 300 --prefix2 k3_mm_
+//!     instructions per step of the two three-finger controllers in one trace
 //! host-ref report --results results.txt --out firmware/REPORT.md
 //!     checks the budgets and writes the report; exit status 1 on any failure
 //! ```
@@ -26,6 +31,8 @@
 #[path = "../../src/record.rs"]
 #[allow(dead_code)]
 mod record;
+#[path = "../../src/tripod.rs"]
+mod tripod;
 
 use grasp_core::controller::Controller;
 use grasp_core::gains;
@@ -45,6 +52,19 @@ const MAX_STEP_STACK: u64 = 1024;
 const MAX_PIL_FLASH: u64 = 32 * 1024;
 const MAX_PIL_RAM: u64 = 4 * 1024;
 const MAX_PIL_STACK: u64 = 2 * 1024;
+/// Budgets of the three-finger controller (issue 12), from what it measures (see REPORT.md):
+/// the least-squeeze step fits a 1 kHz loop far below 100 MHz; the min-max step does not fit one
+/// at 100 MHz, and its budget only guards against a regression.
+const MAX_K3_INSTR_PER_STEP: u64 = 20_000;
+const MAX_K3_MINMAX_INSTR_PER_STEP: u64 = 300_000;
+const MAX_K3_STEP_STACK: u64 = 4 * 1024;
+const MAX_K3_CONTROLLER_FLASH: u64 = 32 * 1024;
+/// Cycles per executed instruction assumed when turning instruction counts into a clock rate:
+/// a Cortex-M4F runs most instructions in one cycle, loads, stores, branches and divisions in
+/// more, and flash wait states add some; 1.25 is a round figure for code like this one.
+const CYCLES_PER_INSTR: f64 = 1.25;
+/// Control rate of the loop the clock figures are for, Hz.
+const LOOP_RATE_HZ: f64 = 1000.0;
 /// Start of RAM in `memory.x`: sections at or above it are RAM, below it flash.
 const RAM_ORIGIN: u64 = 0x2000_0000;
 
@@ -54,7 +74,7 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some((cmd, rest)) = args.split_first() else {
         eprintln!(
-            "usage: host-ref gen|check-data|compare|elf|trace|report ... (see the crate doc)"
+            "usage: host-ref gen|check-data|compare|elf|trace|pil-elf|tripod|report ... (see the crate doc)"
         );
         return ExitCode::from(2);
     };
@@ -72,6 +92,7 @@ fn main() -> ExitCode {
         "elf" => elf(&opts),
         "trace" => trace(&opts),
         "pil-elf" => pil_elf(&opts),
+        "tripod" => tripod_check(&opts),
         "report" => report(&opts),
         other => Err(format!("unknown command {other}")),
     };
@@ -382,6 +403,146 @@ fn compare(o: &Opts) -> Res<bool> {
 }
 
 // ---------------------------------------------------------------------------------------------
+// The three-finger closed loop
+
+fn tripod_check(o: &Opts) -> Res<bool> {
+    use grasp_core::policy::GripPolicy;
+    use record::WORDS_3;
+    use tripod::Phase;
+    let log = o.path("log")?;
+    let least = Controller::<f32, 3, 6>::new(&gains::TRIPOD).map_err(|e| e.to_string())?;
+    let min_max = Controller::<f32, 3, 6>::with_policy(&gains::TRIPOD, GripPolicy::MinMax)
+        .map_err(|e| e.to_string())?;
+    /// One host step: which, its record, its result, its state.
+    struct HostStep {
+        phase: Phase,
+        i: usize,
+        words: [u32; WORDS_3],
+        result: tripod::StepResult,
+        state: [f32; 6],
+    }
+    let mut host: Vec<HostStep> = Vec::new();
+    tripod::run(&least, &min_max, |phase, i, ctrl, x| {
+        let result = ctrl.step(x);
+        host.push(HostStep {
+            phase,
+            i,
+            words: record::encode_k(&result),
+            result,
+            state: *x,
+        });
+        result
+    });
+    let text = std::fs::read_to_string(&log).map_err(|e| format!("{}: {e}", log.display()))?;
+    let mut fw: BTreeMap<(String, usize), [u32; WORDS_3]> = BTreeMap::new();
+    let mut fw_digest = None;
+    for line in text.lines() {
+        if let Some(rest) = line.strip_prefix("k3rec ") {
+            let mut it = rest.split_whitespace();
+            let bad = || format!("bad line: {line}");
+            let tag = it.next().ok_or_else(bad)?.to_string();
+            let i: usize = it.next().and_then(|s| s.parse().ok()).ok_or_else(bad)?;
+            let mut w = [0u32; WORDS_3];
+            for slot in w.iter_mut() {
+                *slot = it
+                    .next()
+                    .and_then(|s| u32::from_str_radix(s, 16).ok())
+                    .ok_or_else(bad)?;
+            }
+            fw.insert((tag, i), w);
+        }
+        if let Some(h) = line.strip_prefix("k3_output_fnv1a64=0x") {
+            fw_digest = u64::from_str_radix(h.trim(), 16).ok();
+        }
+    }
+    let mut h = Fnv1a64::new();
+    let (mut bad_steps, mut missing) = (0usize, 0usize);
+    for HostStep {
+        phase, i, words, ..
+    } in &host
+    {
+        h.record(words);
+        match fw.get(&(phase.tag().to_string(), *i)) {
+            None => missing += 1,
+            Some(f) if f != words => {
+                bad_steps += 1;
+                if bad_steps <= 5 {
+                    eprintln!(
+                        "tripod: {} step {i} differs: host {words:08x?} firmware {f:08x?}",
+                        phase.tag()
+                    );
+                }
+            }
+            Some(_) => {}
+        }
+    }
+    let digest = h.finish();
+    let ok = missing == 0 && bad_steps == 0 && fw.len() == host.len() && fw_digest == Some(digest);
+    println!("k3_agree_steps={}", host.len());
+    println!("k3_agree_missing={missing}");
+    println!("k3_agree_mismatched_steps={bad_steps}");
+    println!("k3_agree_host_fnv1a64=0x{digest:016x}");
+    println!(
+        "k3_agree_firmware_fnv1a64={}",
+        fw_digest.map_or("none".into(), |d| format!("0x{d:016x}"))
+    );
+    println!("k3_agree_bit_for_bit={ok}");
+    // What the loop did, from the host run (the same bits).
+    for phase in [Phase::LeastSqueeze, Phase::MinMax] {
+        let p = phase.tag();
+        let outs: Vec<&grasp_core::controller::ControlOutput<f32, 3, 6>> = host
+            .iter()
+            .filter(|s| s.phase == phase)
+            .filter_map(|s| s.result.as_ref().ok())
+            .collect();
+        let mut sources: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut statuses: BTreeMap<&str, usize> = BTreeMap::new();
+        for out in &outs {
+            *sources.entry(out.source.name()).or_default() += 1;
+            *statuses.entry(out.status.name()).or_default() += 1;
+        }
+        let list = |m: &BTreeMap<&str, usize>| {
+            m.iter()
+                .map(|(k, v)| format!("{k}:{v}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        println!("k3_{p}_sources={}", list(&sources));
+        println!("k3_{p}_statuses={}", list(&statuses));
+        println!(
+            "k3_{p}_force_limited={}",
+            outs.iter().filter(|o| o.force_limited).count()
+        );
+        // The largest friction angle of a finger that carries force (an unused finger reads
+        // 90 degrees, see grasp_core::controller::UNUSED_FRACTION).
+        let theta_max = outs
+            .iter()
+            .flat_map(|o| o.theta_rad)
+            .filter(|t| *t < std::f32::consts::FRAC_PI_2)
+            .fold(0.0f32, f32::max);
+        println!("k3_{p}_theta_max_deg={:.2}", theta_max.to_degrees());
+        let unused = outs
+            .iter()
+            .flat_map(|o| o.theta_rad)
+            .filter(|t| *t >= std::f32::consts::FRAC_PI_2)
+            .count();
+        println!("k3_{p}_unused_finger_steps={unused}");
+    }
+    if let Some(last) = host.iter().rev().find(|s| s.phase == Phase::LeastSqueeze) {
+        println!("k3_final_y_m={:.4}", last.state[2]);
+    }
+    println!("k3_target_y_m={}", gains::TRIPOD.target[2]);
+    println!("k3_steps={}", tripod::STEPS);
+    println!("k3_minmax_steps={}", tripod::MINMAX_STEPS);
+    println!("k3_minmax_stride={}", tripod::MINMAX_STRIDE);
+    eprintln!(
+        "tripod: {} steps, {bad_steps} differ, {missing} missing; digest host 0x{digest:016x} firmware {fw_digest:x?}",
+        host.len()
+    );
+    Ok(ok)
+}
+
+// ---------------------------------------------------------------------------------------------
 // ELF: sizes and symbols
 
 struct Sizes {
@@ -665,6 +826,8 @@ impl Funcs {
     }
 }
 
+/// Instructions per step from the exec log. `--split N --prefix2 P`: the first N step windows
+/// are reported with `--prefix`, the rest with `P` (two controllers in one run).
 fn trace(o: &Opts) -> Res<bool> {
     let bytes = load(&o.path("elf")?)?;
     let file = object::File::parse(&*bytes).map_err(|e| e.to_string())?;
@@ -673,12 +836,25 @@ fn trace(o: &Opts) -> Res<bool> {
     let end = funcs.entry("probe::step_end")?;
     let step = funcs.entry("probe::step")?;
     let log = o.path("log")?;
+    let split: Option<usize> = match o.get("split") {
+        Ok(v) => Some(v.parse().map_err(|e| format!("--split: {e}"))?),
+        Err(_) => None,
+    };
+    let prefixes = [
+        o.get("prefix").unwrap_or(""),
+        if split.is_some() {
+            o.get("prefix2")?
+        } else {
+            ""
+        },
+    ];
     let f = std::fs::File::open(&log).map_err(|e| format!("{}: {e}", log.display()))?;
     let mut windows: Vec<(u64, bool)> = Vec::new();
     let mut open: Option<(u64, bool)> = None;
-    let mut profile = vec![0u64; funcs.spans.len()];
-    let mut calls = vec![0u64; funcs.spans.len()];
-    let mut unknown = 0u64;
+    // Per group: instructions and calls of each function, and instructions without a symbol.
+    let mut profile = [vec![0u64; funcs.spans.len()], vec![0u64; funcs.spans.len()]];
+    let mut calls = profile.clone();
+    let mut unknown = [0u64; 2];
     let mut total = 0u64;
     let mut line = String::new();
     let mut rd = BufReader::with_capacity(1 << 20, f);
@@ -714,16 +890,19 @@ fn trace(o: &Opts) -> Res<bool> {
         if let Some((count, called)) = open.as_mut() {
             *count += 1;
             *called |= pc == step;
-            if !windows.is_empty() {
+            // Window 0 is the baseline; step window j is windows.len() here, from 1.
+            let j = windows.len();
+            if j > 0 {
+                let g = usize::from(split.is_some_and(|n| j > n));
                 match funcs.find(pc) {
                     Some(i) => {
-                        profile[i] += 1;
+                        profile[g][i] += 1;
                         // Entering at the first instruction: a call (or a tail call).
                         if funcs.spans.get(i).is_some_and(|s| s.0 == pc) {
-                            calls[i] += 1;
+                            calls[g][i] += 1;
                         }
                     }
-                    None => unknown += 1,
+                    None => unknown[g] += 1,
                 }
             }
         }
@@ -738,50 +917,62 @@ fn trace(o: &Opts) -> Res<bool> {
         return Err("no step windows".into());
     }
     let per: Vec<u64> = steps.iter().map(|(c, _)| c - baseline).collect();
-    let p = o.get("prefix").unwrap_or("");
-    let n = per.len() as u64;
-    let (imax, max) = per
-        .iter()
-        .copied()
-        .enumerate()
-        .max_by_key(|(_, v)| *v)
-        .unwrap_or((0, 0));
-    let min = per.iter().copied().min().unwrap_or(0);
-    let sum: u64 = per.iter().sum();
-    println!("{p}instr_trace_lines={total}");
-    println!("{p}instr_steps={n}");
-    println!("{p}instr_marker_overhead={baseline}");
-    println!("{p}instr_per_step_max={max}");
-    println!("{p}instr_per_step_max_sample={imax}");
-    println!("{p}instr_per_step_min={min}");
-    println!("{p}instr_per_step_mean={:.1}", sum as f64 / n as f64);
-    let mut prof: Vec<(u64, u64, &str)> = profile
-        .iter()
-        .zip(calls.iter())
-        .zip(funcs.spans.iter())
-        .filter(|((c, _), _)| **c > 0)
-        .map(|((c, k), s)| (*c, *k, s.2.as_str()))
-        .collect();
-    prof.sort_by(|a, b| b.cmp(a));
-    let mut items = Vec::new();
-    for (c, k, name) in prof.iter().take(14) {
-        let mut s = String::new();
-        let _ = write!(
-            s,
-            "{:.1} {name} ({:.2} calls)",
-            *c as f64 / n as f64,
-            *k as f64 / n as f64
+    let groups: Vec<&[u64]> = match split {
+        Some(n) if n < per.len() => vec![&per[..n], &per[n..]],
+        Some(n) => {
+            return Err(format!(
+                "--split {n}: only {} step windows in the trace",
+                per.len()
+            ))
+        }
+        None => vec![&per[..]],
+    };
+    for (g, per) in groups.iter().enumerate() {
+        let p = prefixes[g];
+        let n = per.len() as u64;
+        let (imax, max) = per
+            .iter()
+            .copied()
+            .enumerate()
+            .max_by_key(|(_, v)| *v)
+            .unwrap_or((0, 0));
+        let min = per.iter().copied().min().unwrap_or(0);
+        let sum: u64 = per.iter().sum();
+        println!("{p}instr_trace_lines={total}");
+        println!("{p}instr_steps={n}");
+        println!("{p}instr_marker_overhead={baseline}");
+        println!("{p}instr_per_step_max={max}");
+        println!("{p}instr_per_step_max_sample={imax}");
+        println!("{p}instr_per_step_min={min}");
+        println!("{p}instr_per_step_mean={:.1}", sum as f64 / n as f64);
+        let mut prof: Vec<(u64, u64, &str)> = profile[g]
+            .iter()
+            .zip(calls[g].iter())
+            .zip(funcs.spans.iter())
+            .filter(|((c, _), _)| **c > 0)
+            .map(|((c, k), s)| (*c, *k, s.2.as_str()))
+            .collect();
+        prof.sort_by(|a, b| b.cmp(a));
+        let mut items = Vec::new();
+        for (c, k, name) in prof.iter().take(14) {
+            let mut s = String::new();
+            let _ = write!(
+                s,
+                "{:.1} {name} ({:.2} calls)",
+                *c as f64 / n as f64,
+                *k as f64 / n as f64
+            );
+            items.push(s);
+        }
+        if unknown[g] > 0 {
+            items.push(format!("{:.1} (no symbol)", unknown[g] as f64 / n as f64));
+        }
+        println!("{p}instr_profile={}", items.join(" | "));
+        eprintln!(
+            "trace: {p}{n} steps, instructions per step min {min} mean {:.1} max {max} (step {imax}), marker overhead {baseline}",
+            sum as f64 / n as f64
         );
-        items.push(s);
     }
-    if unknown > 0 {
-        items.push(format!("{:.1} (no symbol)", unknown as f64 / n as f64));
-    }
-    println!("{p}instr_profile={}", items.join(" | "));
-    eprintln!(
-        "trace: {n} steps, instructions per step min {min} mean {:.1} max {max} (sample {imax}), marker overhead {baseline}",
-        sum as f64 / n as f64
-    );
     Ok(true)
 }
 
@@ -952,8 +1143,121 @@ fn report(o: &Opts) -> Res<bool> {
         budget(num("pil_instr_per_step_max"), MAX_INSTR_PER_STEP),
     ));
 
-    let ok =
-        rows.iter().all(|r| r.3) && yes("fw_exit_ok") && yes("count_exit_ok") && yes("pil_run_ok");
+    // Three fingers: the tripod controller, least squeeze in the closed loop, min-max on its states.
+    let mhz = |k: &str| {
+        r.get(k)
+            .and_then(|v| v.parse::<f64>().ok())
+            .map_or("?".into(), |i| {
+                format!("{:.1}", i * CYCLES_PER_INSTR * LOOP_RATE_HZ / 1e6)
+            })
+    };
+    let ms_at_100 = |k: &str| {
+        r.get(k)
+            .and_then(|v| v.parse::<f64>().ok())
+            .map_or("?".into(), |i| {
+                format!("{:.3}", i * CYCLES_PER_INSTR / 100e6 * 1e3)
+            })
+    };
+    let mut rows3: Vec<(String, String, String, bool)> = Vec::new();
+    rows3.push((
+        "Executed instructions per least-squeeze `step` (the scenario's policy; QEMU trace, every step of the closed loop)".into(),
+        format!(
+            "max {} (step {}), mean {}, min {} over {} steps",
+            get("k3_ls_instr_per_step_max"),
+            get("k3_ls_instr_per_step_max_sample"),
+            get("k3_ls_instr_per_step_mean"),
+            get("k3_ls_instr_per_step_min"),
+            get("k3_ls_instr_steps")
+        ),
+        format!("<= {MAX_K3_INSTR_PER_STEP}"),
+        budget(num("k3_ls_instr_per_step_max"), MAX_K3_INSTR_PER_STEP),
+    ));
+    rows3.push((
+        "Executed instructions per min-max `step` (policy min-max, same grasp, states of the same loop)".into(),
+        format!(
+            "max {} (step {}), mean {}, min {} over {} steps",
+            get("k3_mm_instr_per_step_max"),
+            get("k3_mm_instr_per_step_max_sample"),
+            get("k3_mm_instr_per_step_mean"),
+            get("k3_mm_instr_per_step_min"),
+            get("k3_mm_instr_steps")
+        ),
+        format!("<= {MAX_K3_MINMAX_INSTR_PER_STEP} (a regression guard, not a 1 kHz budget)"),
+        budget(num("k3_mm_instr_per_step_max"), MAX_K3_MINMAX_INSTR_PER_STEP),
+    ));
+    let k3_stack = num("k3_ls_stack_max_bytes").zip(num("k3_mm_stack_max_bytes"));
+    rows3.push((
+        "Stack, worst case of one `step` call (painted, every step)".into(),
+        format!(
+            "least squeeze {} B (step {}), min-max {} B (step {}); `Controller::new`: {} B",
+            get("k3_ls_stack_max_bytes"),
+            get("k3_ls_stack_max_step"),
+            get("k3_mm_stack_max_bytes"),
+            get("k3_mm_stack_max_step"),
+            get("k3_stack_new_bytes")
+        ),
+        format!("<= {MAX_K3_STEP_STACK} B (4 KiB)"),
+        k3_stack.is_some_and(|(a, b)| a.max(b) <= MAX_K3_STEP_STACK),
+    ));
+    rows3.push((
+        "Flash, controller (`size-ctrl3` minus `size-base`: `new` + `step` with the force distribution)".into(),
+        format!(
+            "{} B; static RAM {} B; the `Controller<f32, 3, 6>` value is {} B",
+            get("k3_controller_flash"),
+            get("k3_controller_ram_static"),
+            get("k3_controller_bytes")
+        ),
+        format!("<= {MAX_K3_CONTROLLER_FLASH} B (32 KiB)"),
+        budget(num("k3_controller_flash"), MAX_K3_CONTROLLER_FLASH)
+            && num("k3_controller_ram_static") == Some(0),
+    ));
+    rows3.push((
+        "Double-precision routines, fused multiply-adds (controller build, tripod firmware)".into(),
+        format!(
+            "double: {} and {} ({}); fused: {} and {}",
+            get("k3_size_ctrl_double_routines"),
+            get("k3_grasp_fw_double_routines"),
+            get("k3_size_ctrl_double_routine_names"),
+            get("k3_size_ctrl_fused_mac"),
+            get("k3_grasp_fw_fused_mac")
+        ),
+        "none".into(),
+        num("k3_size_ctrl_double_routines") == Some(0)
+            && num("k3_grasp_fw_double_routines") == Some(0)
+            && num("k3_size_ctrl_fused_mac") == Some(0)
+            && num("k3_grasp_fw_fused_mac") == Some(0),
+    ));
+    let agree3 = yes("k3_agree_bit_for_bit");
+    rows3.push((
+        "Agreement with the host f32 run (the same closed loop and min-max steps, same core code)"
+            .into(),
+        if agree3 {
+            format!(
+                "bit for bit: {} steps x {} words, FNV-1a {}",
+                get("k3_agree_steps"),
+                record::WORDS_3,
+                get("k3_agree_host_fnv1a64")
+            )
+        } else {
+            format!(
+                "{} of {} steps differ, {} missing; digest host {} firmware {}",
+                get("k3_agree_mismatched_steps"),
+                get("k3_agree_steps"),
+                get("k3_agree_missing"),
+                get("k3_agree_host_fnv1a64"),
+                get("k3_agree_firmware_fnv1a64")
+            )
+        },
+        "bit for bit".into(),
+        agree3,
+    ));
+
+    let ok = rows.iter().chain(rows3.iter()).all(|r| r.3)
+        && yes("fw_exit_ok")
+        && yes("count_exit_ok")
+        && yes("pil_run_ok")
+        && yes("k3_fw_exit_ok")
+        && yes("k3_count_exit_ok");
     let mut md = String::new();
     let _ = writeln!(md, "# Firmware report: the controller on a Cortex-M4F\n");
     let _ = writeln!(
@@ -975,6 +1279,83 @@ fn report(o: &Opts) -> Res<bool> {
             if *pass { "ok" } else { "**FAIL**" }
         );
     }
+    let _ = writeln!(
+        md,
+        "\n## Three fingers (k = 3): the tripod controller\n\n\
+         `Controller<f32, 3, 6>` built from the compiled table `gains::TRIPOD` \
+         (scenarios/tripod.toml: three fingers lift a part against 9 N that no two of them could \
+         hold, least squeeze with a 2 degree margin, 6 N per finger) runs {} closed-loop steps \
+         of 1 ms (`grasp-fw-tripod`; `firmware/src/tripod.rs`: the scenario's rigid body on its \
+         springs under the commanded forces, 10 substeps a period) from rest towards the target \
+         (y = {} m at the last step, target {} m). The min-max controller of the same grasp \
+         (`GripPolicy::MinMax`) is stepped on every {}th state of that loop ({} steps). \
+         The host repeats the same loop in f32 (`host-ref tripod`) and compares every record.\n",
+        get("k3_steps"),
+        get("k3_final_y_m"),
+        get("k3_target_y_m"),
+        get("k3_minmax_stride"),
+        get("k3_minmax_steps")
+    );
+    let _ = writeln!(md, "| Measure | Value | Budget | |");
+    let _ = writeln!(md, "|---|---|---|---|");
+    for (m, v, b, pass) in &rows3 {
+        let _ = writeln!(
+            md,
+            "| {m} | {v} | {b} | {} |",
+            if *pass { "ok" } else { "**FAIL**" }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nWhat the loop did (sources and statuses of the steps): least squeeze {} (status {}; a finger at the 6 N limit in {} \
+         steps; largest friction angle of a finger that carries force {} degrees, a finger \
+         left without force in {} finger-steps); min-max {} (status {}; largest angle {} \
+         degrees).\n",
+        get("k3_ls_sources"),
+        get("k3_ls_statuses"),
+        get("k3_ls_force_limited"),
+        get("k3_ls_theta_max_deg"),
+        get("k3_ls_unused_finger_steps"),
+        get("k3_mm_sources"),
+        get("k3_mm_statuses"),
+        get("k3_mm_theta_max_deg")
+    );
+    let fallbacks = get("k3_ls_sources")
+        .split(',')
+        .find_map(|kv| kv.strip_prefix("best_effort:"))
+        .unwrap_or("0")
+        .to_string();
+    let _ = writeln!(
+        md,
+        "What the figures mean, at {CYCLES_PER_INSTR} cycles an instruction (a round figure for \
+         a Cortex-M4F: most instructions take one cycle, loads, stores and branches more, flash \
+         wait states add some):\n\n\
+         - **Least squeeze (the scenario's policy)**: the worst step is {} ms at 100 MHz, and a \
+         {LOOP_RATE_HZ} Hz loop fits from about {} MHz of clock (the controller alone; the \
+         two-finger step, max {} instructions, needs {} MHz). One least-force linear program \
+         a step: a few simplex pivots on a 6 x 18 tableau.\n\
+         - **Min-max**: the worst step is {} ms at 100 MHz; a {LOOP_RATE_HZ} Hz loop would \
+         need about {} MHz (common Cortex-M4F parts run at 64 to 180 MHz), and at 100 MHz the \
+         min-max fits a loop of about {} Hz. The bisection on the friction angle solves up to \
+         22 linear programs a step (the strip, the zero cone and 20 halvings in f32), which is \
+         where the cost goes (profile below). For a 1 kHz loop on a Cortex-M4F the three-finger \
+         policy is the least squeeze (the tripod scenario's). The least squeeze falls back to the min-max only when no force meets the margin \
+         (`best_effort`: {} of the loop's steps); such a step costs the least-force program \
+         plus a min-max step.\n\
+         - **Stack**: the simplex tableau, sized for six fingers (9 x 33 f32, 1.2 KB), and \
+         copies of its rows; within 4 KiB, above the two-finger step's 1 KiB budget, which the \
+         two-finger controller keeps.\n",
+        ms_at_100("k3_ls_instr_per_step_max"),
+        mhz("k3_ls_instr_per_step_max"),
+        get("instr_per_step_max"),
+        mhz("instr_per_step_max"),
+        ms_at_100("k3_mm_instr_per_step_max"),
+        mhz("k3_mm_instr_per_step_max"),
+        r.get("k3_mm_instr_per_step_max")
+            .and_then(|v| v.parse::<f64>().ok())
+            .map_or("?".into(), |i| format!("{:.0}", 100e6 / (i * CYCLES_PER_INSTR))),
+        fallbacks,
+    );
     let _ = writeln!(md, "\n## How it is measured\n");
     let _ = writeln!(
         md,
@@ -982,8 +1363,8 @@ fn report(o: &Opts) -> Res<bool> {
          (builds the controller from `gains::PAPER` and steps it on opaque states) minus \
          `size-base` (runtime alone: {} B flash). Flash counts `.vector_table`, `.text`, \
          `.rodata` and the load image of `.data`. size-ctrl sections: {}.\n\
-         - **Stack**: before each call the 4 KiB below the stack pointer are painted; after it, \
-         the lowest overwritten word gives the depth (the `step` frame and all it calls).\n\
+         - **Stack**: before each call the {} bytes below the stack pointer are painted; after \
+         it, the lowest overwritten word gives the depth (the `step` frame and all it calls).\n\
          - **Instructions**: `qemu-system-arm {}` logs one line per executed instruction; the \
          host counts the lines between the `probe::step_begin` and `probe::step_end` markers \
          around each call, minus the markers' own {} instructions. {} trace lines.\n\
@@ -996,6 +1377,7 @@ fn report(o: &Opts) -> Res<bool> {
          fused multiply-add (row above), so the bits agree.\n",
         get("base_bin_flash"),
         get("ctrl_bin_sections"),
+        get("k3_painted_bytes"),
         get("qemu_trace_flags"),
         get("instr_marker_overhead"),
         get("instr_trace_lines"),
@@ -1017,6 +1399,18 @@ fn report(o: &Opts) -> Res<bool> {
     for item in get("instr_profile").split(" | ") {
         let _ = writeln!(md, "- {item}");
     }
+    for (title, key) in [
+        ("three fingers, least squeeze", "k3_ls_instr_profile"),
+        ("three fingers, min-max", "k3_mm_instr_profile"),
+    ] {
+        let _ = writeln!(
+            md,
+            "\n## Profile by function, {title} (instructions per step, self)\n"
+        );
+        for item in get(key).split(" | ") {
+            let _ = writeln!(md, "- {item}");
+        }
+    }
     let _ = writeln!(
         md,
         "\n## Largest functions of the controller build (bytes)\n"
@@ -1032,7 +1426,18 @@ fn report(o: &Opts) -> Res<bool> {
             if *pass { "ok  " } else { "FAIL" }
         );
     }
-    if !yes("fw_exit_ok") || !yes("count_exit_ok") || !yes("pil_run_ok") {
+    for (m, v, b, pass) in &rows3 {
+        eprintln!(
+            "report: {} k = 3: {m}: {v} (budget {b})",
+            if *pass { "ok  " } else { "FAIL" }
+        );
+    }
+    if !yes("fw_exit_ok")
+        || !yes("count_exit_ok")
+        || !yes("pil_run_ok")
+        || !yes("k3_fw_exit_ok")
+        || !yes("k3_count_exit_ok")
+    {
         eprintln!("report: FAIL a firmware run did not exit with success");
     }
     eprintln!(
