@@ -212,6 +212,35 @@ pub struct Controller<T, const K: usize = 2, const R: usize = 4> {
     margin_rad: T,
 }
 
+/// The warm start of the min-max of more than two fingers, carried from one step to the next
+/// ([`Controller::step_warm`]): the largest friction angle of the last min-max answer, if any,
+/// and its change from the answer before.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WarmStart<T> {
+    last: Option<(T, T)>,
+}
+
+impl<T: Real> WarmStart<T> {
+    /// No previous answer: the next min-max is a cold start.
+    pub const fn cold() -> Self {
+        Self { last: None }
+    }
+
+    /// The bracket the next min-max tries first ([`forces::warm_bracket_rad`]), radians.
+    pub fn bracket_rad(&self) -> Option<[T; 2]> {
+        self.last
+            .map(|(theta, change)| forces::warm_bracket_rad(theta, change))
+    }
+
+    /// Records a min-max answer's angle; `None` (no answer) makes the next start cold.
+    fn update(&mut self, theta_rad: Option<T>) {
+        self.last = theta_rad.map(|t| {
+            let change = self.last.map_or(T::zero(), |(prev, _)| t - prev);
+            (t, change)
+        });
+    }
+}
+
 /// `v[2i], v[2i+1]`, zero out of range (never panics).
 #[inline]
 fn pair<T: Real, const R: usize>(v: &[T; R], i: usize) -> [T; 2] {
@@ -328,6 +357,26 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
 
     /// One controller step for the measured state `[x, x', y, y', phi, phi']`.
     pub fn step(&self, state: &[T; 6]) -> Result<ControlOutput<T, K, R>, StepError> {
+        self.step_with(state, None)
+    }
+
+    /// [`Self::step`] with a warm start for the min-max of more than two fingers: `warm` holds
+    /// the largest friction angle of the previous step's min-max and is updated
+    /// ([`forces::distribute_warm`]; the same tolerance, fewer linear programs when the optimum
+    /// moved little). With two fingers, or a policy that solves no min-max, it is the same step.
+    pub fn step_warm(
+        &self,
+        state: &[T; 6],
+        warm: &mut WarmStart<T>,
+    ) -> Result<ControlOutput<T, K, R>, StepError> {
+        self.step_with(state, Some(warm))
+    }
+
+    fn step_with(
+        &self,
+        state: &[T; 6],
+        warm: Option<&mut WarmStart<T>>,
+    ) -> Result<ControlOutput<T, K, R>, StepError> {
         // One check of the sum (NaN and infinities propagate into it); the index only on failure.
         let total = state.iter().fold(T::zero(), |a, v| a + *v);
         if !total.is_finite() {
@@ -355,7 +404,7 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
         let grip = if K == 2 {
             self.two_fingers(&fe)
         } else {
-            self.distribute(&a, &fe)?
+            self.distribute(&a, &fe, warm)?
         };
         let out = ControlOutput {
             forces_n: rotate_all::<T, K, R>(&grip.forces, sin, cos),
@@ -420,7 +469,12 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
 
     /// More than two fingers: the forces of [`forces::distribute`] for the wrench `G a` of the
     /// object-frame command `a`, whose equilibrating part is `fe`.
-    fn distribute(&self, a: &[T; R], fe: &[T; R]) -> Result<Grip<T, K, R>, StepError> {
+    fn distribute(
+        &self,
+        a: &[T; R],
+        fe: &[T; R],
+        mut warm: Option<&mut WarmStart<T>>,
+    ) -> Result<Grip<T, K, R>, StepError> {
         let zero = T::zero();
         let angles = |f: &[T; R]| {
             let mut th = [zero; K];
@@ -450,12 +504,22 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
         };
         // The contacts and bounds were checked when the controller was built: the wrench is the
         // one input left, and it is not finite only when the command overflowed.
-        let solve = |objective: &Objective<T>| {
-            forces::distribute(&contacts, wrench, objective, &bounds).map_err(|e| match e {
-                ForceError::Wrench(_) => StepError::NonFiniteOutput,
-                other => StepError::Distribution(other),
-            })
-        };
+        let mut solve =
+            |objective: &Objective<T>| {
+                let hint = warm.as_ref().and_then(|w| w.bracket_rad());
+                let v = forces::distribute_warm(&contacts, wrench, objective, &bounds, hint)
+                    .map_err(|e| match e {
+                        ForceError::Wrench(_) => StepError::NonFiniteOutput,
+                        other => StepError::Distribution(other),
+                    });
+                if let (Some(w), Objective::MinMax) = (warm.as_deref_mut(), objective) {
+                    w.update(match v {
+                        Ok(Verdict::Optimal(d)) => Some(d.theta_max_rad),
+                        _ => None,
+                    });
+                }
+                v
+            };
         let least = Objective::LeastForce {
             mu: self.limits.mu,
             margin_rad: self.margin_rad,

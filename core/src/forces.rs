@@ -55,7 +55,8 @@
 //! rule terminates without the cap; the cap is what makes the work bounded, set well above what
 //! is seen: over 100,000 random grasps per k (the distribution of `benches::forces_ref`) the
 //! largest program took 14, 26, 38, 55 and 71 pivots for k = 2, 3, 4, 5, 6. A min-max call
-//! solves at most `2 + 40` programs in `f64` (`2 + 20` in `f32`), a least-force call at most 2.
+//! solves at most `2 + 40` programs in `f64` (`2 + 20` in `f32`; with a warm start,
+//! [`distribute_warm`], at most one more), a least-force call at most 2.
 //! Each pivot costs at most `(3 + K + 1) x (5 K + 3)` multiply-adds (at most 10 x 33). So the
 //! worst case of one call is `42 x 256` pivots in `f64` (`22 x 256` in `f32`); typical counts
 //! are far lower: 210 to 270 pivots in all for a min-max call on average, 2,300 at most
@@ -679,22 +680,52 @@ impl<S: Real, const K: usize> Problem<S, K> {
         }
     }
 
-    fn min_max(&self) -> Result<Verdict<S, K>, ForceError> {
+    /// The min-max; `warm`: the bracket to try first (see [`distribute_warm`]).
+    fn min_max(&self, warm: Option<[S; 2]>) -> Result<Verdict<S, K>, ForceError> {
         let mut pivots = 0u32;
-        let strip = match self.solve(Set::Strip, false, &mut pivots)? {
-            Lp::Feasible(pt) => pt,
-            Lp::Infeasible => return Ok(Verdict::Infeasible(Infeasibility::Bounds)),
-        };
         let mut lo = S::zero();
         let mut hi = S::frac_pi_2();
         let mut best: Option<Point<S, K>> = None;
-        let strip_theta = self.theta_max(&strip);
-        if strip_theta < hi {
-            hi = strip_theta;
-            best = Some(strip);
+        // Warm start: the cones at the upper and the lower end of the guessed bracket. A
+        // feasible upper cone is a feasible point and an upper bound (the strip is then not
+        // needed); an infeasible lower cone is a lower bound above zero (so is the zero cone).
+        // A probe that fails only moves the other end, and the cold steps below take over.
+        if let Some([down, up]) = warm.filter(|[a, b]| a.is_finite() && b.is_finite() && a < b) {
+            if up > lo && up < hi {
+                match self.solve(Set::Cone(up.tan_native()), false, &mut pivots)? {
+                    Lp::Feasible(pt) => {
+                        hi = min(up, self.theta_max(&pt));
+                        best = Some(pt);
+                    }
+                    Lp::Infeasible => lo = up,
+                }
+            }
+            if best.is_some() && down > lo && down < hi {
+                match self.solve(Set::Cone(down.tan_native()), false, &mut pivots)? {
+                    Lp::Feasible(pt) => {
+                        hi = min(down, self.theta_max(&pt));
+                        best = Some(pt);
+                    }
+                    Lp::Infeasible => lo = down,
+                }
+            }
         }
-        if let Lp::Feasible(pt) = self.solve(Set::Cone(S::zero()), false, &mut pivots)? {
-            return Ok(Verdict::Optimal(self.finish(&pt, pivots)));
+        if best.is_none() {
+            let strip = match self.solve(Set::Strip, false, &mut pivots)? {
+                Lp::Feasible(pt) => pt,
+                Lp::Infeasible => return Ok(Verdict::Infeasible(Infeasibility::Bounds)),
+            };
+            let strip_theta = self.theta_max(&strip);
+            if strip_theta < hi {
+                hi = strip_theta;
+                best = Some(strip);
+            }
+        }
+        // A lower bound above zero means the zero cone has no point either.
+        if lo == S::zero() {
+            if let Lp::Feasible(pt) = self.solve(Set::Cone(S::zero()), false, &mut pivots)? {
+                return Ok(Verdict::Optimal(self.finish(&pt, pivots)));
+            }
         }
         let width = minmax_tolerance_rad::<S>();
         for _ in 0..bisection_steps::<S>() {
@@ -742,11 +773,53 @@ pub fn distribute<S: Real, const K: usize>(
     objective: &Objective<S>,
     bounds: &NormalBounds<S>,
 ) -> Result<Verdict<S, K>, ForceError> {
+    distribute_warm(contacts, wrench, objective, bounds, None)
+}
+
+/// [`distribute`] with a warm start for the min-max: `bracket_rad = [a, b]`, a guess of the
+/// interval that holds the optimal angle (from the previous controller step's answer, on a
+/// nearby wrench: [`warm_bracket_rad`]), is tried first: the cone of half-angle `b` (feasible:
+/// an upper bound and a point) and the cone of `a` (infeasible: a lower bound), and the
+/// bisection continues inside `[a, b]` instead of `[0, 90 degrees]`: in `f32`, with a bracket
+/// of `2^-n` of the cold one, `n - 2` programs fewer when the guess holds the optimum. When it
+/// does not, the probe that failed only moves the other end of the cold bracket, and the call
+/// costs at most one program more than a cold one (`3 + 20` programs in `f32`, `3 + 40` in
+/// `f64`). The answer has the same tolerance as a cold call: its `theta_max_rad` is the largest
+/// angle of its forces and exceeds the exact min-max by at most [`minmax_tolerance_rad`] (plus
+/// the effect of the programs' feasibility tolerance); the forces themselves may differ from a
+/// cold call's where the optimum is not unique. `None`, or ends that are not finite or not in
+/// order, is a cold start (the same call, bit for bit, as [`distribute`]); an end outside
+/// `(0, 90 degrees)` is not tried; least force ignores the bracket.
+pub fn distribute_warm<S: Real, const K: usize>(
+    contacts: &[Contact<S>; K],
+    wrench: [S; 3],
+    objective: &Objective<S>,
+    bounds: &NormalBounds<S>,
+    bracket_rad: Option<[S; 2]>,
+) -> Result<Verdict<S, K>, ForceError> {
     let problem = Problem::new(contacts, wrench, objective, bounds)?;
     match *objective {
-        Objective::MinMax => problem.min_max(),
+        Objective::MinMax => problem.min_max(bracket_rad),
         Objective::LeastForce { mu, margin_rad } => problem.least_force(mu, margin_rad),
     }
+}
+
+/// The least half-width of a warm bracket, radians: `(pi/2) 2^-10`, 0.088 degrees.
+pub fn warm_half_width_rad<S: Real>() -> S {
+    let mut w = S::frac_pi_2();
+    for _ in 0..10 {
+        w /= S::TWO;
+    }
+    w
+}
+
+/// The bracket a controller step tries first ([`distribute_warm`]), from the last two answers:
+/// the last angle `theta_rad` moved on by its last change `change_rad` (zero after one answer),
+/// give or take half that change and at least [`warm_half_width_rad`].
+pub fn warm_bracket_rad<S: Real>(theta_rad: S, change_rad: S) -> [S; 2] {
+    let centre = theta_rad + change_rad;
+    let w = max(warm_half_width_rad::<S>(), change_rad.abs() / S::TWO);
+    [centre - w, centre + w]
 }
 
 /// The wrench `[fx, fy, tau]` that forces at the contacts produce on the object.

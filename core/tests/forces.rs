@@ -13,8 +13,9 @@
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use grasp_core::forces::{
-    contact_components, distribute, minmax_tolerance_rad, wrench_of, Contact, Distribution,
-    ForceError, Infeasibility, NormalBounds, Objective, Verdict,
+    contact_components, distribute, distribute_warm, minmax_tolerance_rad, warm_bracket_rad,
+    warm_half_width_rad, wrench_of, Contact, Distribution, ForceError, Infeasibility, NormalBounds,
+    Objective, Verdict,
 };
 use grasp_core::minmax::{feasible_interval, lines_from_geometry, solve_lines, Direction, MinMax};
 use proptest::prelude::*;
@@ -552,4 +553,141 @@ fn bad_input_is_refused_naming_the_field() {
 fn the_stated_min_max_tolerance() {
     assert!((minmax_tolerance_rad::<f64>() - FRAC_PI_2 / 2f64.powi(40)).abs() < 1e-25);
     assert!((f64::from(minmax_tolerance_rad::<f32>()) - FRAC_PI_2 / 2f64.powi(20)).abs() < 1e-12);
+}
+
+// ---- warm start of the min-max ---------------------------------------------------------------
+
+/// The warm and the cold min-max of one problem: the same verdict, and angles within the stated
+/// tolerance of each other (both lie within it above the exact min-max; `slack` covers the
+/// programs' feasibility tolerance).
+fn check_warm<const K: usize>(
+    contacts: &[Contact<f64>; K],
+    wrench: [f64; 3],
+    b: &NormalBounds<f64>,
+    hint: Option<[f64; 2]>,
+) -> Result<(Verdict<f64, K>, Verdict<f64, K>), TestCaseError> {
+    let cold = distribute(contacts, wrench, &Objective::MinMax, b).unwrap();
+    let warm = distribute_warm(contacts, wrench, &Objective::MinMax, b, hint).unwrap();
+    let slack = 1e-9;
+    match (cold, warm) {
+        (Verdict::Optimal(c), Verdict::Optimal(w)) => {
+            check_distribution(contacts, wrench, &Objective::MinMax, b, &w);
+            prop_assert!(
+                (c.theta_max_rad - w.theta_max_rad).abs() <= minmax_tolerance_rad::<f64>() + slack,
+                "cold {} warm {} (hint {hint:?})",
+                c.theta_max_rad,
+                w.theta_max_rad
+            );
+        }
+        (c, w) => prop_assert_eq!(c, w, "hint {:?}", hint),
+    }
+    Ok((cold, warm))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+
+    /// Any bracket, near the optimum (holding it or beside it) or anywhere in (0, 90 degrees):
+    /// the warm start finds the cold answer's angle within the tolerance, with the same verdict.
+    #[test]
+    fn a_warm_start_keeps_the_min_max_within_its_tolerance(
+        (contacts, wrench) in grasp::<3>(),
+        lo_frac in prop_oneof![Just(0.0), 0.0..0.3f64],
+        hi in 2.0..30.0f64,
+        near in any::<bool>(),
+        offset in -3.0..3.0f64,
+        change in -4.0..4.0f64,
+        anywhere in 1e-6..FRAC_PI_2,
+    ) {
+        let b = bounds(lo_frac * hi, hi);
+        let cold = distribute(&contacts, wrench, &Objective::MinMax, &b).unwrap();
+        let d = warm_half_width_rad::<f64>();
+        // Near: a bracket from an angle within three half-widths of the optimum, moved on by a
+        // change of up to four (so it holds the optimum or lies beside it).
+        let hint = match cold {
+            Verdict::Optimal(o) if near => {
+                Some(warm_bracket_rad(o.theta_max_rad + offset * d, change * d))
+            }
+            _ => Some(warm_bracket_rad(anywhere, 0.0)),
+        };
+        check_warm(&contacts, wrench, &b, hint)?;
+    }
+
+    #[test]
+    fn a_warm_start_of_five_fingers_keeps_the_min_max_within_its_tolerance(
+        (contacts, wrench) in grasp::<5>(),
+        hi in 2.0..30.0f64,
+        offset in -3.0..3.0f64,
+    ) {
+        let b = bounds(0.0, hi);
+        let hint = match distribute(&contacts, wrench, &Objective::MinMax, &b).unwrap() {
+            Verdict::Optimal(d) => Some(warm_bracket_rad(d.theta_max_rad + offset * warm_half_width_rad::<f64>(), 0.0)),
+            _ => Some(warm_bracket_rad(0.3, 0.0)),
+        };
+        check_warm(&contacts, wrench, &b, hint)?;
+    }
+}
+
+#[test]
+fn a_hint_that_is_not_an_angle_is_a_cold_start() {
+    let c = [
+        contact([0.05, 0.0], PI + 0.2),
+        contact([-0.05, 0.01], -0.1),
+        contact([0.0, -0.05], FRAC_PI_2),
+    ];
+    let b = bounds(0.0, 10.0);
+    let w = [0.3, 1.0, 0.01];
+    let cold = distribute(&c, w, &Objective::MinMax, &b).unwrap();
+    // Not finite, not in order, or with both ends outside (0, 90 degrees).
+    for hint in [
+        None,
+        Some([f64::NAN, 0.5]),
+        Some([0.2, f64::INFINITY]),
+        Some([0.5, 0.2]),
+        Some([0.3, 0.3]),
+        Some([-0.2, 0.0]),
+        Some([FRAC_PI_2, 3.0]),
+    ] {
+        let warm = distribute_warm(&c, w, &Objective::MinMax, &b, hint).unwrap();
+        assert_eq!(warm, cold, "{hint:?}");
+    }
+}
+
+/// A wrench that moves a little each step, as a controller's does: the warm start from the
+/// previous steps' angles (the bracket of `warm_bracket_rad`, as `Controller::step_warm` makes
+/// it) finds every step's min-max within the tolerance, with fewer simplex pivots over the run
+/// than cold starts.
+#[test]
+fn a_warm_start_along_a_moving_wrench_saves_pivots() {
+    let c = [
+        contact([0.0, -0.03], FRAC_PI_2),
+        contact([-0.03, 0.0], 0.0),
+        contact([0.03, 0.0], PI),
+    ];
+    let b = bounds(0.0, 6.0);
+    let (mut cold_pivots, mut warm_pivots) = (0u64, 0u64);
+    let mut last: Option<(f64, f64)> = None;
+    for i in 0..200 {
+        let hint = last.map(|(theta, change)| warm_bracket_rad(theta, change));
+        let t = f64::from(i) * 1e-3;
+        let wrench = [
+            0.4 * (7.0 * t).sin(),
+            9.0 + 1.5 * (3.0 * t).cos(),
+            0.02 * (5.0 * t).sin(),
+        ];
+        let (cold, warm) = check_warm(&c, wrench, &b, hint).unwrap();
+        let (Verdict::Optimal(cd), Verdict::Optimal(wd)) = (cold, warm) else {
+            panic!("step {i}: {cold:?} {warm:?}");
+        };
+        cold_pivots += u64::from(cd.iterations);
+        warm_pivots += u64::from(wd.iterations);
+        last = Some((
+            wd.theta_max_rad,
+            last.map_or(0.0, |(prev, _)| wd.theta_max_rad - prev),
+        ));
+    }
+    assert!(
+        warm_pivots < cold_pivots,
+        "warm {warm_pivots} cold {cold_pivots}"
+    );
 }

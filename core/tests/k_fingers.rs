@@ -244,3 +244,68 @@ fn four_five_and_six_fingers_on_a_ring_hold_the_load_within_the_limit() {
     ring_holds::<5, 10>();
     ring_holds::<6, 12>();
 }
+
+/// The min-max controller of the tripod in its closed loop, stepped with and without the warm
+/// start on the same states: the same source and status at every step, the command balancing the
+/// same wrench, and the largest friction angle within the bisection tolerance of the cold one
+/// (plus the linear programs' feasibility tolerance) in f64; in f32 as close to the f64 angle as
+/// the cold step's.
+#[test]
+fn the_warm_started_min_max_controller_agrees_with_the_cold_one() {
+    use grasp_core::controller::WarmStart;
+    use grasp_core::forces::minmax_tolerance_rad;
+    let c64 = Controller::<f64, 3, 6>::with_policy(&TRIPOD, GripPolicy::MinMax).unwrap();
+    let c32 = Controller::<f32, 3, 6>::with_policy(&TRIPOD, GripPolicy::MinMax).unwrap();
+    let (mut w64, mut w32) = (WarmStart::cold(), WarmStart::cold());
+    let dt = 1.0 / TRIPOD.rate_hz;
+    let mut x = TRIPOD.initial_state;
+    let largest = |t: &[f64; 3]| {
+        t.iter()
+            .copied()
+            .filter(|a| *a < core::f64::consts::FRAC_PI_2)
+            .fold(0.0, f64::max)
+    };
+    for n in 0..400 {
+        let cold = c64.step(&x).unwrap();
+        let warm = c64.step_warm(&x, &mut w64).unwrap();
+        assert_eq!(
+            (cold.source, cold.status),
+            (warm.source, warm.status),
+            "step {n}"
+        );
+        let (wc, ww) = (wrench(&cold.forces_n), wrench(&warm.forces_n));
+        for (a, b) in wc.iter().zip(ww) {
+            assert!((a - b).abs() < 1e-9, "step {n}: {wc:?} {ww:?}");
+        }
+        let (tc, tw) = (largest(&cold.theta_rad), largest(&warm.theta_rad));
+        assert!(
+            (tc - tw).abs() <= minmax_tolerance_rad::<f64>() + 1e-9,
+            "step {n}: cold {tc} warm {tw}"
+        );
+        assert!(w64.bracket_rad().is_some());
+        let x32 = x.map(|v| v as f32);
+        let cold32 = c32.step(&x32).unwrap();
+        let warm32 = c32.step_warm(&x32, &mut w32).unwrap();
+        let l32 = |t: &[f32; 3]| {
+            t.iter()
+                .copied()
+                .filter(|a| *a < core::f32::consts::FRAC_PI_2)
+                .fold(0.0f32, f32::max)
+        };
+        // In f32 the programs' feasibility tolerance (1e-5 of the force limit) dominates: the
+        // warm answer is as close to the f64 min-max as the cold one (within 1e-5 rad, and the
+        // f32 bisection tolerance).
+        let err = |t: &[f32; 3]| (f64::from(l32(t)) - tc).abs();
+        let (ec, ew) = (err(&cold32.theta_rad), err(&warm32.theta_rad));
+        assert!(
+            ew <= ec.max(1e-5) + f64::from(minmax_tolerance_rad::<f32>()),
+            "step {n}: f32 warm {ew} cold {ec} from the f64 angle {tc}"
+        );
+        for _ in 0..10 {
+            let d = deriv(&x, &cold.forces_n);
+            for (xi, di) in x.iter_mut().zip(d) {
+                *xi += di * dt / 10.0;
+            }
+        }
+    }
+}

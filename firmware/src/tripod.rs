@@ -17,11 +17,13 @@
 //! compute the same bits. A refused step (which the run does not have) leaves the forces at
 //! zero for the period.
 //!
-//! The same states, one in [`MINMAX_STRIDE`], are also given to the min-max controller of the
-//! same grasp (`Controller::with_policy(&gains::TRIPOD, GripPolicy::MinMax)`), the expensive
-//! policy: [`MINMAX_STEPS`] steps.
+//! [`MINMAX_STEPS`] consecutive states of the loop, from step [`MINMAX_FROM`] on, are also
+//! given to the min-max controller of the same grasp
+//! (`Controller::with_policy(&gains::TRIPOD, GripPolicy::MinMax)`), the expensive policy: once
+//! with cold starts ([`Phase::MinMax`]) and once with the warm start carried from step to step
+//! ([`Phase::MinMaxWarm`], `Controller::step_warm`, primed on the state before the first).
 
-use grasp_core::controller::{ControlOutput, Controller, ControllerSpec, StepError};
+use grasp_core::controller::{ControlOutput, Controller, ControllerSpec, StepError, WarmStart};
 use grasp_core::real::{rotate, Real};
 
 /// Control periods of the closed-loop run (0.2 s at 1 kHz: the rise towards the target; kept
@@ -29,10 +31,11 @@ use grasp_core::real::{rotate, Real};
 pub const STEPS: usize = 200;
 /// Plant substeps a control period.
 pub const SUBSTEPS: usize = 10;
-/// One state in this many of the run is also stepped by the min-max controller.
-pub const MINMAX_STRIDE: usize = 40;
-/// Min-max steps: the states `0, MINMAX_STRIDE, 2 MINMAX_STRIDE, ...` of the run.
-pub const MINMAX_STEPS: usize = STEPS.div_ceil(MINMAX_STRIDE);
+/// The first state of the loop that the min-max controller is stepped on: in the rise, where
+/// the min-max angle grows by about half a degree a step (the hard case for a warm start).
+pub const MINMAX_FROM: usize = 60;
+/// Min-max steps of each kind (cold, warm): the states `MINMAX_FROM..MINMAX_FROM + MINMAX_STEPS`.
+pub const MINMAX_STEPS: usize = 6;
 
 /// The rigid-body plant of the tripod scenario, f32.
 #[derive(Clone, Copy, Debug)]
@@ -117,9 +120,11 @@ pub fn applied(result: &StepResult) -> [f32; 6] {
 pub enum Phase {
     /// The closed loop, the scenario's least squeeze: step `i` of [`STEPS`].
     LeastSqueeze,
-    /// The min-max controller on state `i * MINMAX_STRIDE` of the closed loop: step `i` of
-    /// [`MINMAX_STEPS`].
+    /// The min-max controller, cold starts, on state `MINMAX_FROM + i` of the closed loop:
+    /// step `i` of [`MINMAX_STEPS`].
     MinMax,
+    /// The same with the warm start of the previous step.
+    MinMaxWarm,
 }
 
 impl Phase {
@@ -128,32 +133,50 @@ impl Phase {
         match self {
             Self::LeastSqueeze => "ls",
             Self::MinMax => "mm",
+            Self::MinMaxWarm => "mmw",
         }
     }
 }
 
 /// The run: [`STEPS`] closed-loop steps of `least` (the scenario's controller) on the plant,
-/// then [`MINMAX_STEPS`] steps of `min_max` on every [`MINMAX_STRIDE`]-th state of the loop.
-/// `step(phase, i, controller, state)` makes each step (and measures or records it) and returns
-/// its result, which the loop applies to the plant.
+/// then [`MINMAX_STEPS`] steps of `min_max` on the states from [`MINMAX_FROM`] on, cold, then
+/// warm. `step(phase, i, controller, state, warm)` makes each step (with the warm start when
+/// `warm` is given; and measures or records it) and returns its result, which the loop applies
+/// to the plant.
 pub fn run<F>(least: &Controller<f32, 3, 6>, min_max: &Controller<f32, 3, 6>, mut step: F)
 where
-    F: FnMut(Phase, usize, &Controller<f32, 3, 6>, &[f32; 6]) -> StepResult,
+    F: FnMut(
+        Phase,
+        usize,
+        &Controller<f32, 3, 6>,
+        &[f32; 6],
+        Option<&mut WarmStart<f32>>,
+    ) -> StepResult,
 {
     let mut plant = Plant::new(&grasp_core::gains::TRIPOD);
-    let mut kept = [[0.0f32; 6]; MINMAX_STEPS];
+    // The state before the first min-max step (to prime the warm start), then the steps'.
+    let mut kept = [[0.0f32; 6]; MINMAX_STEPS + 1];
     for i in 0..STEPS {
         let x = plant.state();
-        if i % MINMAX_STRIDE == 0 {
-            if let Some(k) = kept.get_mut(i / MINMAX_STRIDE) {
-                *k = x;
-            }
+        if let Some(k) = (i + 1)
+            .checked_sub(MINMAX_FROM)
+            .and_then(|j| kept.get_mut(j))
+        {
+            *k = x;
         }
-        let r = step(Phase::LeastSqueeze, i, least, &x);
+        let r = step(Phase::LeastSqueeze, i, least, &x, None);
         plant.advance(&applied(&r));
     }
-    for (i, x) in kept.iter().enumerate() {
-        let _ = step(Phase::MinMax, i, min_max, x);
+    let (first, steps) = kept.split_at(1);
+    for (i, x) in steps.iter().enumerate() {
+        let _ = step(Phase::MinMax, i, min_max, x, None);
+    }
+    let mut warm = WarmStart::cold();
+    if let Some(x) = first.first() {
+        let _ = min_max.step_warm(x, &mut warm);
+    }
+    for (i, x) in steps.iter().enumerate() {
+        let _ = step(Phase::MinMaxWarm, i, min_max, x, Some(&mut warm));
     }
 }
 

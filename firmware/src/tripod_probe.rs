@@ -4,16 +4,21 @@
 //! `grasp_fw::probe`). They live in the binaries rather than in the library so that the
 //! two-finger binaries are compiled exactly as without them.
 
-use grasp_core::controller::{ConfigError, ControlOutput, Controller, StepError};
+use grasp_core::controller::{ConfigError, ControlOutput, Controller, StepError, WarmStart};
 use grasp_core::policy::GripPolicy;
 
-/// One three-finger controller step, out of line.
+/// One three-finger controller step, out of line; with the min-max warm start when `warm` is
+/// given (`Controller::step_warm`).
 #[inline(never)]
 pub fn step(
     ctrl: &Controller<f32, 3, 6>,
     x: &[f32; 6],
+    warm: Option<&mut WarmStart<f32>>,
 ) -> Result<ControlOutput<f32, 3, 6>, StepError> {
-    ctrl.step(x)
+    match warm {
+        Some(w) => ctrl.step_warm(x, w),
+        None => ctrl.step(x),
+    }
 }
 
 /// Builds the tripod scenario's f32 controller with `policy` (the scenario's least squeeze, or

@@ -19,8 +19,8 @@
 //! host-ref tripod --log fw-tripod.txt
 //!     the three-finger firmware's records (`grasp-fw-tripod`) against the same closed loop and
 //!     min-max steps run on the host (`src/tripod.rs`): bit for bit, and what the loop did
-//! host-ref trace --elf grasp-fw-tripod-count.elf --log exec.log --prefix k3_ls_ --split 300 --prefix2 k3_mm_
-//!     instructions per step of the two three-finger controllers in one trace
+//! host-ref trace --elf grasp-fw-tripod-count.elf --log exec.log --groups k3_ls_:200,k3_mm_:6,k3_mmw_:6
+//!     instructions per step of the three-finger controllers in one trace, by group
 //! host-ref report --results results.txt --out firmware/REPORT.md
 //!     checks the budgets and writes the report; exit status 1 on any failure
 //! ```
@@ -58,6 +58,11 @@ const MAX_PIL_STACK: u64 = 2 * 1024;
 const MAX_K3_INSTR_PER_STEP: u64 = 20_000;
 const MAX_K3_MINMAX_INSTR_PER_STEP: u64 = 300_000;
 const MAX_K3_STEP_STACK: u64 = 4 * 1024;
+/// The f32 min-max, cold or warm, lies within this of the f64 one: the f32 bisection tolerance
+/// (`minmax_tolerance_rad::<f32>()`, 1.5e-6 rad) and the linear programs' feasibility tolerance
+/// (1e-5 of the force limit), which dominates (up to 1.7e-4 rad seen in core's warm-start test
+/// of the tripod loop); the bound, 0.057 degrees, holds it with room.
+const MAX_K3_THETA_ERR_RAD: f64 = 1e-3;
 const MAX_K3_CONTROLLER_FLASH: u64 = 32 * 1024;
 /// Cycles per executed instruction assumed when turning instruction counts into a clock rate:
 /// a Cortex-M4F runs most instructions in one cycle, loads, stores, branches and divisions in
@@ -422,8 +427,11 @@ fn tripod_check(o: &Opts) -> Res<bool> {
         state: [f32; 6],
     }
     let mut host: Vec<HostStep> = Vec::new();
-    tripod::run(&least, &min_max, |phase, i, ctrl, x| {
-        let result = ctrl.step(x);
+    tripod::run(&least, &min_max, |phase, i, ctrl, x, warm| {
+        let result = match warm {
+            Some(w) => ctrl.step_warm(x, w),
+            None => ctrl.step(x),
+        };
         host.push(HostStep {
             phase,
             i,
@@ -488,7 +496,7 @@ fn tripod_check(o: &Opts) -> Res<bool> {
     );
     println!("k3_agree_bit_for_bit={ok}");
     // What the loop did, from the host run (the same bits).
-    for phase in [Phase::LeastSqueeze, Phase::MinMax] {
+    for phase in [Phase::LeastSqueeze, Phase::MinMax, Phase::MinMaxWarm] {
         let p = phase.tag();
         let outs: Vec<&grasp_core::controller::ControlOutput<f32, 3, 6>> = host
             .iter()
@@ -534,7 +542,70 @@ fn tripod_check(o: &Opts) -> Res<bool> {
     println!("k3_target_y_m={}", gains::TRIPOD.target[2]);
     println!("k3_steps={}", tripod::STEPS);
     println!("k3_minmax_steps={}", tripod::MINMAX_STEPS);
-    println!("k3_minmax_stride={}", tripod::MINMAX_STRIDE);
+    println!("k3_minmax_from={}", tripod::MINMAX_FROM);
+    // The warm start against the cold one, state by state: the largest friction angle of each
+    // answer (both within the min-max tolerance above the exact optimum).
+    let theta = |phase: Phase| -> Vec<Option<f32>> {
+        host.iter()
+            .filter(|s| s.phase == phase)
+            .map(|s| {
+                s.result.as_ref().ok().map(|o| {
+                    o.theta_rad
+                        .iter()
+                        .copied()
+                        .filter(|t| *t < std::f32::consts::FRAC_PI_2)
+                        .fold(0.0f32, f32::max)
+                })
+            })
+            .collect()
+    };
+    let (cold, warm) = (theta(Phase::MinMax), theta(Phase::MinMaxWarm));
+    // The f64 min-max of the same states: how far each f32 answer lies from it.
+    let mm64 = Controller::<f64, 3, 6>::with_policy(&gains::TRIPOD, GripPolicy::MinMax)
+        .map_err(|e| e.to_string())?;
+    let exact: Vec<Option<f64>> = host
+        .iter()
+        .filter(|s| s.phase == Phase::MinMax)
+        .map(|s| {
+            mm64.step(&s.state.map(f64::from)).ok().map(|o| {
+                o.theta_rad
+                    .iter()
+                    .copied()
+                    .filter(|t| *t < std::f64::consts::FRAC_PI_2)
+                    .fold(0.0f64, f64::max)
+            })
+        })
+        .collect();
+    for (key, got) in [("mm", &cold), ("mmw", &warm)] {
+        let errs: Option<Vec<f64>> = got
+            .iter()
+            .zip(exact.iter())
+            .map(|(g, e)| g.zip(*e).map(|(g, e)| (f64::from(g) - e).abs()))
+            .collect();
+        let worst = errs
+            .filter(|d| d.len() == tripod::MINMAX_STEPS)
+            .map(|d| d.into_iter().fold(0.0f64, f64::max));
+        println!(
+            "k3_{key}_theta_err_f64_max_rad={}",
+            worst.map_or("?".into(), |d| format!("{d:.2e}"))
+        );
+    }
+    let diffs: Option<Vec<f32>> = cold
+        .iter()
+        .zip(warm.iter())
+        .map(|(c, w)| c.zip(*w).map(|(c, w)| (c - w).abs()))
+        .collect();
+    let worst = diffs
+        .filter(|d| d.len() == tripod::MINMAX_STEPS)
+        .map(|d| d.into_iter().fold(0.0f32, f32::max));
+    println!(
+        "k3_mmw_theta_diff_max_rad={}",
+        worst.map_or("?".into(), |d| format!("{d:.2e}"))
+    );
+    println!(
+        "k3_minmax_tolerance_rad={:.2e}",
+        grasp_core::forces::minmax_tolerance_rad::<f32>()
+    );
     eprintln!(
         "tripod: {} steps, {bad_steps} differ, {missing} missing; digest host 0x{digest:016x} firmware {fw_digest:x?}",
         host.len()
@@ -826,8 +897,9 @@ impl Funcs {
     }
 }
 
-/// Instructions per step from the exec log. `--split N --prefix2 P`: the first N step windows
-/// are reported with `--prefix`, the rest with `P` (two controllers in one run).
+/// Instructions per step from the exec log. `--groups P1:N1,P2:N2,...`: the first N1 step
+/// windows are reported with the key prefix P1, the next N2 with P2, and so on (several
+/// controllers in one run); without it all windows under `--prefix`.
 fn trace(o: &Opts) -> Res<bool> {
     let bytes = load(&o.path("elf")?)?;
     let file = object::File::parse(&*bytes).map_err(|e| e.to_string())?;
@@ -836,25 +908,44 @@ fn trace(o: &Opts) -> Res<bool> {
     let end = funcs.entry("probe::step_end")?;
     let step = funcs.entry("probe::step")?;
     let log = o.path("log")?;
-    let split: Option<usize> = match o.get("split") {
-        Ok(v) => Some(v.parse().map_err(|e| format!("--split: {e}"))?),
+    // Groups of step windows: `--groups P1:N1,P2:N2,...` (prefix and count, in order), or all
+    // windows under `--prefix`.
+    let groups_opt: Option<Vec<(String, usize)>> = match o.get("groups") {
+        Ok(v) => Some(
+            v.split(',')
+                .map(|g| {
+                    let (p, n) = g
+                        .split_once(':')
+                        .ok_or_else(|| format!("--groups: {g} is not PREFIX:COUNT"))?;
+                    let n = n.parse().map_err(|e| format!("--groups {g}: {e}"))?;
+                    Ok((p.to_string(), n))
+                })
+                .collect::<Res<Vec<_>>>()?,
+        ),
         Err(_) => None,
     };
-    let prefixes = [
-        o.get("prefix").unwrap_or(""),
-        if split.is_some() {
-            o.get("prefix2")?
-        } else {
-            ""
-        },
-    ];
+    let ngroups = groups_opt.as_ref().map_or(1, Vec::len);
+    // The group of step window j (from 1).
+    let group_of = |j: usize| -> usize {
+        let Some(gs) = groups_opt.as_ref() else {
+            return 0;
+        };
+        let mut end = 0;
+        for (g, (_, n)) in gs.iter().enumerate() {
+            end += n;
+            if j <= end {
+                return g;
+            }
+        }
+        gs.len().saturating_sub(1)
+    };
     let f = std::fs::File::open(&log).map_err(|e| format!("{}: {e}", log.display()))?;
     let mut windows: Vec<(u64, bool)> = Vec::new();
     let mut open: Option<(u64, bool)> = None;
     // Per group: instructions and calls of each function, and instructions without a symbol.
-    let mut profile = [vec![0u64; funcs.spans.len()], vec![0u64; funcs.spans.len()]];
+    let mut profile = vec![vec![0u64; funcs.spans.len()]; ngroups];
     let mut calls = profile.clone();
-    let mut unknown = [0u64; 2];
+    let mut unknown = vec![0u64; ngroups];
     let mut total = 0u64;
     let mut line = String::new();
     let mut rd = BufReader::with_capacity(1 << 20, f);
@@ -893,7 +984,7 @@ fn trace(o: &Opts) -> Res<bool> {
             // Window 0 is the baseline; step window j is windows.len() here, from 1.
             let j = windows.len();
             if j > 0 {
-                let g = usize::from(split.is_some_and(|n| j > n));
+                let g = group_of(j);
                 match funcs.find(pc) {
                     Some(i) => {
                         profile[g][i] += 1;
@@ -917,18 +1008,26 @@ fn trace(o: &Opts) -> Res<bool> {
         return Err("no step windows".into());
     }
     let per: Vec<u64> = steps.iter().map(|(c, _)| c - baseline).collect();
-    let groups: Vec<&[u64]> = match split {
-        Some(n) if n < per.len() => vec![&per[..n], &per[n..]],
-        Some(n) => {
-            return Err(format!(
-                "--split {n}: only {} step windows in the trace",
-                per.len()
-            ))
+    let groups: Vec<(&str, &[u64])> = match groups_opt.as_ref() {
+        Some(gs) => {
+            let total: usize = gs.iter().map(|g| g.1).sum();
+            if total != per.len() || gs.iter().any(|g| g.1 == 0) {
+                return Err(format!(
+                    "--groups: {total} step windows in the groups, {} in the trace",
+                    per.len()
+                ));
+            }
+            let mut out = Vec::new();
+            let mut at = 0;
+            for (p, n) in gs {
+                out.push((p.as_str(), &per[at..at + n]));
+                at += n;
+            }
+            out
         }
-        None => vec![&per[..]],
+        None => vec![(o.get("prefix").unwrap_or(""), &per[..])],
     };
-    for (g, per) in groups.iter().enumerate() {
-        let p = prefixes[g];
+    for (g, (p, per)) in groups.iter().enumerate() {
         let n = per.len() as u64;
         let (imax, max) = per
             .iter()
@@ -1173,7 +1272,7 @@ fn report(o: &Opts) -> Res<bool> {
         budget(num("k3_ls_instr_per_step_max"), MAX_K3_INSTR_PER_STEP),
     ));
     rows3.push((
-        "Executed instructions per min-max `step` (policy min-max, same grasp, states of the same loop)".into(),
+        "Executed instructions per min-max `step`, cold start (policy min-max, same grasp, consecutive states of the same loop)".into(),
         format!(
             "max {} (step {}), mean {}, min {} over {} steps",
             get("k3_mm_instr_per_step_max"),
@@ -1185,19 +1284,53 @@ fn report(o: &Opts) -> Res<bool> {
         format!("<= {MAX_K3_MINMAX_INSTR_PER_STEP} (a regression guard, not a 1 kHz budget)"),
         budget(num("k3_mm_instr_per_step_max"), MAX_K3_MINMAX_INSTR_PER_STEP),
     ));
-    let k3_stack = num("k3_ls_stack_max_bytes").zip(num("k3_mm_stack_max_bytes"));
+    rows3.push((
+        "Executed instructions per min-max `step`, warm start (`step_warm`: the bisection brackets the previous step's angle first; the same states)".into(),
+        format!(
+            "max {} (step {}), mean {}, min {} over {} steps; largest friction angle within {} rad of the f64 min-max (cold start: {} rad), {} rad of the cold start's",
+            get("k3_mmw_instr_per_step_max"),
+            get("k3_mmw_instr_per_step_max_sample"),
+            get("k3_mmw_instr_per_step_mean"),
+            get("k3_mmw_instr_per_step_min"),
+            get("k3_mmw_instr_steps"),
+            get("k3_mmw_theta_err_f64_max_rad"),
+            get("k3_mm_theta_err_f64_max_rad"),
+            get("k3_mmw_theta_diff_max_rad")
+        ),
+        format!(
+            "<= {MAX_K3_MINMAX_INSTR_PER_STEP}; angle within {MAX_K3_THETA_ERR_RAD:.0e} rad of the f64 min-max"
+        ),
+        budget(num("k3_mmw_instr_per_step_max"), MAX_K3_MINMAX_INSTR_PER_STEP)
+            && ["k3_mm_theta_err_f64_max_rad", "k3_mmw_theta_err_f64_max_rad"]
+                .iter()
+                .all(|k| {
+                    r.get(*k)
+                        .and_then(|v| v.parse::<f64>().ok())
+                        .is_some_and(|d| d <= MAX_K3_THETA_ERR_RAD)
+                }),
+    ));
+    let k3_stack = [
+        "k3_ls_stack_max_bytes",
+        "k3_mm_stack_max_bytes",
+        "k3_mmw_stack_max_bytes",
+    ]
+    .iter()
+    .map(|k| num(k))
+    .collect::<Option<Vec<u64>>>()
+    .and_then(|v| v.into_iter().max());
     rows3.push((
         "Stack, worst case of one `step` call (painted, every step)".into(),
         format!(
-            "least squeeze {} B (step {}), min-max {} B (step {}); `Controller::new`: {} B",
+            "least squeeze {} B (step {}), min-max {} B (step {}), warm {} B; `Controller::new`: {} B",
             get("k3_ls_stack_max_bytes"),
             get("k3_ls_stack_max_step"),
             get("k3_mm_stack_max_bytes"),
             get("k3_mm_stack_max_step"),
+            get("k3_mmw_stack_max_bytes"),
             get("k3_stack_new_bytes")
         ),
         format!("<= {MAX_K3_STEP_STACK} B (4 KiB)"),
-        k3_stack.is_some_and(|(a, b)| a.max(b) <= MAX_K3_STEP_STACK),
+        budget(k3_stack, MAX_K3_STEP_STACK),
     ));
     rows3.push((
         "Flash, controller (`size-ctrl3` minus `size-base`: `new` + `step` with the force distribution)".into(),
@@ -1288,13 +1421,14 @@ fn report(o: &Opts) -> Res<bool> {
          of 1 ms (`grasp-fw-tripod`; `firmware/src/tripod.rs`: the scenario's rigid body on its \
          springs under the commanded forces, 10 substeps a period) from rest towards the target \
          (y = {} m at the last step, target {} m). The min-max controller of the same grasp \
-         (`GripPolicy::MinMax`) is stepped on every {}th state of that loop ({} steps). \
+         (`GripPolicy::MinMax`) is stepped on {} consecutive states of that loop from step {} \
+         on, with cold starts and with the warm start carried from step to step. \
          The host repeats the same loop in f32 (`host-ref tripod`) and compares every record.\n",
         get("k3_steps"),
         get("k3_final_y_m"),
         get("k3_target_y_m"),
-        get("k3_minmax_stride"),
-        get("k3_minmax_steps")
+        get("k3_minmax_steps"),
+        get("k3_minmax_from")
     );
     let _ = writeln!(md, "| Measure | Value | Budget | |");
     let _ = writeln!(md, "|---|---|---|---|");
@@ -1310,7 +1444,7 @@ fn report(o: &Opts) -> Res<bool> {
         "\nWhat the loop did (sources and statuses of the steps): least squeeze {} (status {}; a finger at the 6 N limit in {} \
          steps; largest friction angle of a finger that carries force {} degrees, a finger \
          left without force in {} finger-steps); min-max {} (status {}; largest angle {} \
-         degrees).\n",
+         degrees); warm min-max {} (status {}).\n",
         get("k3_ls_sources"),
         get("k3_ls_statuses"),
         get("k3_ls_force_limited"),
@@ -1318,7 +1452,9 @@ fn report(o: &Opts) -> Res<bool> {
         get("k3_ls_unused_finger_steps"),
         get("k3_mm_sources"),
         get("k3_mm_statuses"),
-        get("k3_mm_theta_max_deg")
+        get("k3_mm_theta_max_deg"),
+        get("k3_mmw_sources"),
+        get("k3_mmw_statuses")
     );
     let fallbacks = get("k3_ls_sources")
         .split(',')
@@ -1342,6 +1478,14 @@ fn report(o: &Opts) -> Res<bool> {
          policy is the least squeeze (the tripod scenario's). The least squeeze falls back to the min-max only when no force meets the margin \
          (`best_effort`: {} of the loop's steps); such a step costs the least-force program \
          plus a min-max step.\n\
+         - **Warm start** (`Controller::step_warm`, `forces::distribute_warm`): the min-max \
+         tries first the bracket of the previous step's angle moved on by its last change \
+         (at least 0.088 degrees either side), then bisects inside it. On the same {} states: \
+         mean {} instructions a step against {} cold ({} %), fewest {}, most {} (step {}; \
+         step 0 is primed on the state before, with no change known yet, and a bracket that \
+         misses the optimum costs up to one program more than a cold start). The largest friction angles lie within {} rad \
+         of the f64 min-max (cold starts: {} rad; bisection tolerance {} rad, the rest is the \
+         programs' f32 feasibility tolerance).\n\
          - **Stack**: the simplex tableau, sized for six fingers (9 x 33 f32, 1.2 KB), and \
          copies of its rows; within 4 KiB, above the two-finger step's 1 KiB budget, which the \
          two-finger controller keeps.\n",
@@ -1355,6 +1499,19 @@ fn report(o: &Opts) -> Res<bool> {
             .and_then(|v| v.parse::<f64>().ok())
             .map_or("?".into(), |i| format!("{:.0}", 100e6 / (i * CYCLES_PER_INSTR))),
         fallbacks,
+        get("k3_minmax_steps"),
+        get("k3_mmw_instr_per_step_mean"),
+        get("k3_mm_instr_per_step_mean"),
+        r.get("k3_mmw_instr_per_step_mean")
+            .zip(r.get("k3_mm_instr_per_step_mean"))
+            .and_then(|(w, c)| Some((w.parse::<f64>().ok()?, c.parse::<f64>().ok()?)))
+            .map_or("?".into(), |(w, c)| format!("{:+.0}", 100.0 * (w / c - 1.0))),
+        get("k3_mmw_instr_per_step_min"),
+        get("k3_mmw_instr_per_step_max"),
+        get("k3_mmw_instr_per_step_max_sample"),
+        get("k3_mmw_theta_err_f64_max_rad"),
+        get("k3_mm_theta_err_f64_max_rad"),
+        get("k3_minmax_tolerance_rad"),
     );
     let _ = writeln!(md, "\n## How it is measured\n");
     let _ = writeln!(
@@ -1401,7 +1558,8 @@ fn report(o: &Opts) -> Res<bool> {
     }
     for (title, key) in [
         ("three fingers, least squeeze", "k3_ls_instr_profile"),
-        ("three fingers, min-max", "k3_mm_instr_profile"),
+        ("three fingers, min-max, cold start", "k3_mm_instr_profile"),
+        ("three fingers, min-max, warm start", "k3_mmw_instr_profile"),
     ] {
         let _ = writeln!(
             md,

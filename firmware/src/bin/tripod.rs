@@ -1,6 +1,6 @@
 //! The three-finger controller on the target: the tripod scenario's f32 controller
 //! (`Controller<f32, 3, 6>`, least squeeze) in the closed loop of `grasp_fw::tripod`, then the
-//! min-max controller of the same grasp on states of that loop. Prints every step's output
+//! min-max controller of the same grasp on states of that loop (cold, then warm starts). Prints every step's output
 //! record (checked bit for bit by `host-ref tripod`), the worst-case stack of a step of each
 //! policy (painted) and the digest of all records; exits with status 1 when a step is refused.
 #![no_std]
@@ -30,7 +30,7 @@ fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
 fn main() -> ! {
     let mut con = Console::open();
     con.line(format_args!(
-        "grasp-fw-tripod: scenario {} ({} fingers) on a Cortex-M4F (mps2-an386), {} closed-loop steps, {} min-max steps",
+        "grasp-fw-tripod: scenario {} ({} fingers) on a Cortex-M4F (mps2-an386), {} closed-loop steps, {} min-max steps cold and warm",
         gains::TRIPOD.name,
         gains::TRIPOD.contacts_m.len(),
         tripod::STEPS,
@@ -51,10 +51,10 @@ fn main() -> ! {
     ));
     let mut hash = Fnv1a64::new();
     // Worst stack (bytes, at step) of each phase, and the refused steps.
-    let mut worst = [(0usize, 0usize); 2];
+    let mut worst = [(0usize, 0usize); 3];
     let mut refused = 0usize;
-    tripod::run(&least, &min_max, |phase, i, ctrl, x| {
-        let (r, used) = stack::measure(|| probe::step(ctrl, x));
+    tripod::run(&least, &min_max, |phase, i, ctrl, x, warm| {
+        let (r, used) = stack::measure(|| probe::step(ctrl, x, warm));
         if let Some(w) = worst.get_mut(phase as usize) {
             if used > w.0 {
                 *w = (used, i);
@@ -71,7 +71,10 @@ fn main() -> ! {
         con.send(&mut l);
         r
     });
-    for (phase, (bytes, at)) in [Phase::LeastSqueeze, Phase::MinMax].iter().zip(worst) {
+    for (phase, (bytes, at)) in [Phase::LeastSqueeze, Phase::MinMax, Phase::MinMaxWarm]
+        .iter()
+        .zip(worst)
+    {
         con.line(format_args!(
             "k3_{}_stack_max_bytes={bytes} k3_{}_stack_max_step={at}",
             phase.tag(),

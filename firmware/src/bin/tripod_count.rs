@@ -1,7 +1,7 @@
 //! The instruction-count run of the three-finger controller: the same steps as
 //! `grasp-fw-tripod` (the closed loop of `grasp_fw::tripod`, then the min-max steps), with
 //! nothing but the trace markers around each call, for QEMU's one-instruction-per-block
-//! execution log (`scripts/firmware`; `host-ref trace --split` parts the two policies' windows).
+//! execution log (`scripts/firmware`; `host-ref trace --groups` parts the windows of the policies).
 //! The first marker pair runs back to back: the fixed cost the host subtracts from each window.
 #![no_std]
 #![no_main]
@@ -43,10 +43,10 @@ fn main() -> ! {
     step_end();
     let mut hash = Fnv1a64::new();
     let mut refused = 0usize;
-    tripod::run(&least, &min_max, |_, _, ctrl, x| {
+    tripod::run(&least, &min_max, |_, _, ctrl, x, warm| {
         let x = core::hint::black_box(*x);
         step_begin();
-        let r = probe::step(ctrl, &x);
+        let r = probe::step(ctrl, &x, warm);
         step_end();
         refused += usize::from(r.is_err());
         let words: [u32; WORDS_3] = record::encode_k(&core::hint::black_box(r));
@@ -54,7 +54,7 @@ fn main() -> ! {
         r
     });
     con.line(format_args!(
-        "tripod count: {} + {} steps, k3_count_fnv1a64=0x{:016x}, refused {refused}",
+        "tripod count: {} + 2 x {} steps, k3_count_fnv1a64=0x{:016x}, refused {refused}",
         tripod::STEPS,
         tripod::MINMAX_STEPS,
         hash.finish()
