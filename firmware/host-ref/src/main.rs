@@ -1068,7 +1068,12 @@ fn trace(o: &Opts) -> Res<bool> {
         }
         println!("{p}instr_profile={}", items.join(" | "));
         eprintln!(
-            "trace: {p}{n} steps, instructions per step min {min} mean {:.1} max {max} (step {imax}), marker overhead {baseline}",
+            "trace: {}{n} steps, instructions per step min {min} mean {:.1} max {max} (step {imax}), marker overhead {baseline}",
+            if p.is_empty() {
+                String::new()
+            } else {
+                format!("{} ", p.trim_end_matches('_'))
+            },
             sum as f64 / n as f64
         );
     }
