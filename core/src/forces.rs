@@ -525,25 +525,14 @@ impl<S: Real, const K: usize> Problem<S, K> {
         let cols = self.columns(set);
         // Column j = 4 i + c: finger i, corner or ray c.
         let mut pcost = [zero; MAX_COLS];
-        for (i, (ri, ni)) in self.r.iter().zip(self.n.iter()).enumerate() {
-            let ti = perp(*ni);
-            for (c, (pq, vertex)) in cols.iter().enumerate() {
-                let j = 4 * i + c;
-                let f = [pq[0] * ni[0] + pq[1] * ti[0], pq[0] * ni[1] + pq[1] * ti[1]];
-                let entries = [f[0], f[1], ri[0] * f[1] - ri[1] * f[0]];
-                for (row, e) in t.a.iter_mut().zip(entries) {
-                    if let Some(x) = row.get_mut(j) {
-                        *x = e;
-                    }
+        for j in 0..nw {
+            for (row, e) in t.a.iter_mut().zip(self.column(&cols, j)).take(m) {
+                if let Some(x) = row.get_mut(j) {
+                    *x = e;
                 }
-                if *vertex {
-                    if let Some(x) = t.a.get_mut(3 + i).and_then(|row| row.get_mut(j)) {
-                        *x = S::one();
-                    }
-                }
-                if let Some(x) = pcost.get_mut(j) {
-                    *x = pq[0];
-                }
+            }
+            if let (Some(x), Some((pq, _))) = (pcost.get_mut(j), cols.get(j % 4)) {
+                *x = pq[0];
             }
         }
         for (bi, w) in t.b.iter_mut().zip(self.w) {
@@ -553,8 +542,16 @@ impl<S: Real, const K: usize> Problem<S, K> {
             *bi = S::one();
         }
         // Non-negative right-hand sides, then one artificial per row.
-        for (i, (row, bi)) in t.a.iter_mut().zip(t.b.iter_mut()).take(m).enumerate() {
+        let mut flipped = [false; MAX_ROWS];
+        for (i, ((row, bi), fl)) in
+            t.a.iter_mut()
+                .zip(t.b.iter_mut())
+                .zip(flipped.iter_mut())
+                .take(m)
+                .enumerate()
+        {
             if *bi < zero {
+                *fl = true;
                 for x in row.iter_mut().take(nw) {
                     *x = -*x;
                 }
@@ -580,9 +577,22 @@ impl<S: Real, const K: usize> Problem<S, K> {
         let run = t.optimise(nw + m, &mut cost, &mut z, tol.pivot);
         *pivots += t.pivots;
         run?;
-        // z is minus the sum of the artificials.
+        // z is minus the sum of the artificials. On a residual above the tolerance, the sum
+        // is computed again from the basis (`refine`): the tableau's value carries the rounding
+        // of every pivot, and on ill-conditioned grasps it alone called feasible programs
+        // infeasible.
         if -z > tol.feasible {
-            return Ok(Lp::Infeasible);
+            let again = self.refine(&cols, &t.basis, m, &flipped).map(|xb| {
+                t.basis
+                    .iter()
+                    .zip(xb.iter())
+                    .take(m)
+                    .filter(|(&bv, _)| bv >= nw)
+                    .fold(zero, |sum, (_, &v)| sum + v)
+            });
+            if again.is_none_or(|sum| sum > tol.feasible) {
+                return Ok(Lp::Infeasible);
+            }
         }
         if least {
             // Drive the artificials out of the basis where a weight column can replace them.
@@ -624,9 +634,11 @@ impl<S: Real, const K: usize> Problem<S, K> {
             *pivots += t.pivots - before;
             run?;
         }
-        // The weights, then each finger's (p, q).
+        // The weights (recomputed from the original columns of the final basis where that
+        // works: `refine`), then each finger's (p, q).
+        let basic = self.refine(&cols, &t.basis, m, &flipped).unwrap_or(t.b);
         let mut x = [zero; MAX_COLS];
-        for (&bv, &bi) in t.basis.iter().zip(t.b.iter()).take(m) {
+        for (&bv, &bi) in t.basis.iter().zip(basic.iter()).take(m) {
             if bv < nw {
                 if let Some(v) = x.get_mut(bv) {
                     *v = bi;
@@ -642,6 +654,105 @@ impl<S: Real, const K: usize> Problem<S, K> {
             }
         }
         Ok(Lp::Feasible(Point { pq }))
+    }
+
+    /// Column `j = 4 i + c` of the equality rows (before any row is negated): finger `i`'s
+    /// corner or ray `c` as a force and torque, then a one in finger `i`'s convexity row when
+    /// `c` is a corner.
+    fn column(&self, cols: &[([S; 2], bool); 4], j: usize) -> [S; MAX_ROWS] {
+        let mut e = [S::zero(); MAX_ROWS];
+        let (i, c) = (j / 4, j % 4);
+        let (Some(ri), Some(ni), Some((pq, vertex))) = (self.r.get(i), self.n.get(i), cols.get(c))
+        else {
+            return e;
+        };
+        let ti = perp(*ni);
+        let f = [pq[0] * ni[0] + pq[1] * ti[0], pq[0] * ni[1] + pq[1] * ti[1]];
+        for (x, v) in e.iter_mut().zip([f[0], f[1], ri[0] * f[1] - ri[1] * f[0]]) {
+            *x = v;
+        }
+        if *vertex {
+            if let Some(x) = e.get_mut(3 + i) {
+                *x = S::one();
+            }
+        }
+        e
+    }
+
+    /// The values of the basic variables of the final basis, solved afresh from the original
+    /// columns: `B x_B = [w, 1, ..., 1]` by Gaussian elimination with partial pivoting on the
+    /// `m x m` basis matrix (an artificial's column is the unit vector of its row, negated where
+    /// the row was). The tableau's own right-hand side carries the rounding of every pivot: on
+    /// ill-conditioned grasps (friction angles near 90 degrees, force limits far above the
+    /// wrench) that moved equilibrium by more than 1e-8 of the force limit; this is the
+    /// accuracy of one `m x m` solve. `None` (the tableau's values are used) when the matrix is
+    /// numerically singular or a weight comes out below `-tol.feasible`.
+    fn refine(
+        &self,
+        cols: &[([S; 2], bool); 4],
+        basis: &[usize; MAX_ROWS],
+        m: usize,
+        flipped: &[bool; MAX_ROWS],
+    ) -> Option<[S; MAX_ROWS]> {
+        let (zero, one) = (S::zero(), S::one());
+        let nw = 4 * K;
+        // Row-major basis matrix with the right-hand side as its last column.
+        let mut a = [[zero; MAX_ROWS + 1]; MAX_ROWS];
+        for (k, &bv) in basis.iter().enumerate().take(m) {
+            let col = if bv < nw {
+                self.column(cols, bv)
+            } else {
+                let mut e = [zero; MAX_ROWS];
+                let i = bv - nw;
+                if let (Some(x), Some(&fl)) = (e.get_mut(i), flipped.get(i)) {
+                    *x = if fl { -one } else { one };
+                }
+                e
+            };
+            for (row, v) in a.iter_mut().zip(col).take(m) {
+                *row.get_mut(k)? = v;
+            }
+        }
+        for (i, row) in a.iter_mut().enumerate().take(m) {
+            *row.get_mut(m)? = if i < 3 { *self.w.get(i)? } else { one };
+        }
+        for c in 0..m {
+            // Partial pivoting: the largest entry of column c at or below row c.
+            let mut p = c;
+            for r in c + 1..m {
+                if a.get(r)?.get(c)?.abs() > a.get(p)?.get(c)?.abs() {
+                    p = r;
+                }
+            }
+            a.swap(c, p);
+            let prow = *a.get(c)?;
+            let piv = *prow.get(c)?;
+            if piv.abs() <= self.tol.pivot {
+                return None;
+            }
+            for row in a.iter_mut().take(m).skip(c + 1) {
+                let f = *row.get(c)? / piv;
+                if f != zero {
+                    for (x, pv) in row.iter_mut().zip(prow.iter()).take(m + 1).skip(c) {
+                        *x -= f * *pv;
+                    }
+                }
+            }
+        }
+        let mut x = [zero; MAX_ROWS];
+        for c in (0..m).rev() {
+            let row = a.get(c)?;
+            let mut v = *row.get(m)?;
+            for (aij, xj) in row.iter().zip(x.iter()).take(m).skip(c + 1) {
+                v -= *aij * *xj;
+            }
+            let xc = v / *row.get(c)?;
+            if !xc.is_finite() || xc < -self.tol.feasible {
+                return None;
+            }
+            *x.get_mut(c)? = xc;
+        }
+        Some(x)
     }
 
     /// The largest friction angle of a point; fingers without force do not count, a finger
