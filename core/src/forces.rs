@@ -314,10 +314,14 @@ struct Problem<S, const K: usize> {
     tol: Tol<S>,
 }
 
-/// A feasible point of one program: each finger's `(p, q)`, scaled.
+/// A feasible point of one program: each finger's `(p, q)`, scaled, from the tableau, and what
+/// [`Problem::finish`] needs to solve its weights afresh (`refine`).
 #[derive(Clone, Copy)]
 struct Point<S, const K: usize> {
     pq: [[S; 2]; K],
+    set: Set<S>,
+    basis: [usize; MAX_ROWS],
+    flipped: [bool; MAX_ROWS],
 }
 
 enum Lp<S, const K: usize> {
@@ -634,11 +638,24 @@ impl<S: Real, const K: usize> Problem<S, K> {
             *pivots += t.pivots - before;
             run?;
         }
-        // The weights (recomputed from the original columns of the final basis where that
-        // works: `refine`), then each finger's (p, q).
-        let basic = self.refine(&cols, &t.basis, m, &flipped).unwrap_or(t.b);
+        Ok(Lp::Feasible(Point {
+            pq: Self::point(&cols, &t.basis, &t.b),
+            set,
+            basis: t.basis,
+            flipped,
+        }))
+    }
+
+    /// Each finger's `(p, q)` from the values of the basic variables.
+    fn point(
+        cols: &[([S; 2], bool); 4],
+        basis: &[usize; MAX_ROWS],
+        basic: &[S; MAX_ROWS],
+    ) -> [[S; 2]; K] {
+        let zero = S::zero();
+        let (m, nw) = (3 + K, 4 * K);
         let mut x = [zero; MAX_COLS];
-        for (&bv, &bi) in t.basis.iter().zip(basic.iter()).take(m) {
+        for (&bv, &bi) in basis.iter().zip(basic.iter()).take(m) {
             if bv < nw {
                 if let Some(v) = x.get_mut(bv) {
                     *v = bi;
@@ -653,7 +670,7 @@ impl<S: Real, const K: usize> Problem<S, K> {
                 f[1] += wgt * corner[1];
             }
         }
-        Ok(Lp::Feasible(Point { pq }))
+        pq
     }
 
     /// Column `j = 4 i + c` of the equality rows (before any row is negated): finger `i`'s
@@ -774,7 +791,18 @@ impl<S: Real, const K: usize> Problem<S, K> {
         theta
     }
 
+    /// The answer from the point of the program that gave it, its weights solved afresh from
+    /// the original columns of its basis where that works (`refine`; once per call, not per
+    /// program: the bisection only needs each program's verdict and largest angle).
     fn finish(&self, pt: &Point<S, K>, iterations: u32) -> Distribution<S, K> {
+        let cols = self.columns(pt.set);
+        let refined = self
+            .refine(&cols, &pt.basis, 3 + K, &pt.flipped)
+            .map(|basic| Point {
+                pq: Self::point(&cols, &pt.basis, &basic),
+                ..*pt
+            });
+        let pt = refined.as_ref().unwrap_or(pt);
         let mut forces = [[S::zero(); 2]; K];
         let mut total = S::zero();
         for ((f, [p, q]), n) in forces.iter_mut().zip(pt.pq).zip(self.n.iter()) {
