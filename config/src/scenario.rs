@@ -133,6 +133,11 @@ pub struct GripSection {
     /// Two contacts: the largest internal force |k|, N. More: the largest normal force of
     /// each finger, N.
     pub max_force_n: f64,
+    /// More than two contacts: the least normal force of each finger, N (default 0: the
+    /// distribution may leave a finger without force, and its contact then goes). Two
+    /// contacts: must be 0 (k sets both normal forces).
+    #[serde(default)]
+    pub min_force_n: f64,
 }
 
 /// `[run]`
@@ -438,6 +443,25 @@ impl Scenario {
             ));
         }
         positive("grip.max_force_n", g.max_force_n)?;
+        let k = self.contacts.len();
+        if k == 2 && g.min_force_n != 0.0 {
+            return Err(field(
+                "grip.min_force_n",
+                format!(
+                    "applies to more than two contacts only (found {} with 2 contacts: the internal force k sets both normal forces)",
+                    g.min_force_n
+                ),
+            ));
+        }
+        if !(g.min_force_n.is_finite() && g.min_force_n >= 0.0 && g.min_force_n < g.max_force_n) {
+            return Err(field(
+                "grip.min_force_n",
+                format!(
+                    "must be a finite number >= 0 and below grip.max_force_n = {} N (found {})",
+                    g.max_force_n, g.min_force_n
+                ),
+            ));
+        }
         finite_all("run.initial_state", &self.run.initial_state)?;
         finite_all("run.target", &self.run.target)?;
         positive("run.duration_s", self.run.duration_s)?;
@@ -678,6 +702,7 @@ impl Scenario {
             policy: self.grip.policy,
             margin_rad: self.grip.margin_deg.to_radians(),
             max_grip_force_n: self.grip.max_force_n,
+            min_finger_force_n: self.grip.min_force_n,
             rate_hz: self.control.rate_hz,
         }
     }

@@ -94,3 +94,33 @@ fn no_two_fingers_hold_the_part_within_the_limit_and_three_do() {
         d.forces
     );
 }
+
+/// `grip.min_force_n`: refused with two contacts (k sets both normal forces), and refused when
+/// negative, not finite, or not below `grip.max_force_n`; the tripod's own value reaches the
+/// controller spec.
+#[test]
+fn the_least_finger_force_is_checked_and_reaches_the_spec() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let tripod_text = std::fs::read_to_string(root.join("tripod.toml")).unwrap();
+    let paper_text = std::fs::read_to_string(root.join("paper.toml")).unwrap();
+    let s = Scenario::parse(&tripod_text).unwrap();
+    assert_eq!(s.grip.min_force_n, 0.5);
+    assert_eq!(
+        s.spec_k::<3, 6>([[0.0; 6]; 6]).unwrap().min_finger_force_n,
+        0.5
+    );
+    for bad in ["-0.1", "6.0", "7.5", "nan", "inf"] {
+        let text = tripod_text.replace("min_force_n = 0.5", &format!("min_force_n = {bad}"));
+        let e = Scenario::parse(&text).unwrap_err().to_string();
+        assert!(e.contains("grip.min_force_n"), "{bad}: {e}");
+    }
+    let text = paper_text.replace("[grip]", "[grip]\nmin_force_n = 0.5");
+    let e = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        e.contains("grip.min_force_n") && e.contains("more than two"),
+        "{e}"
+    );
+    // Absent: 0 (a finger may carry nothing).
+    let text = tripod_text.replace("min_force_n = 0.5", "");
+    assert_eq!(Scenario::parse(&text).unwrap().grip.min_force_n, 0.0);
+}

@@ -72,6 +72,10 @@ pub struct ControllerSpec<const K: usize = 2, const R: usize = 4> {
     /// Two fingers: the largest internal force |k|, N. More fingers: the largest normal force
     /// of each finger, N.
     pub max_grip_force_n: f64,
+    /// More than two fingers: the least normal force of each finger, N (`0`: a finger may
+    /// carry nothing, and the distribution may leave it without force, which lets its contact
+    /// go). Two fingers: `0` (the internal force k sets both normal forces).
+    pub min_finger_force_n: f64,
     /// Control rate, Hz.
     pub rate_hz: f64,
 }
@@ -210,6 +214,8 @@ pub struct Controller<T, const K: usize = 2, const R: usize = 4> {
     limits: PreparedLimits<T>,
     /// The friction margin of the least squeeze, radians (the least force of k > 2 fingers).
     margin_rad: T,
+    /// More than two fingers: each finger's least normal force, N.
+    min_finger_force_n: T,
 }
 
 /// The warm start of the min-max of more than two fingers, carried from one step to the next
@@ -323,6 +329,19 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
                     LimitsError::MaxGripForce => "grip.max_force_n",
                 })
             })?;
+        // Two fingers: no least force (k sets both normal forces). More: finite, >= 0, below
+        // the largest normal force.
+        let min_finger_force_n = T::c(spec.min_finger_force_n);
+        let min_ok = if K == 2 {
+            min_finger_force_n == T::zero()
+        } else {
+            min_finger_force_n.is_finite()
+                && min_finger_force_n >= T::zero()
+                && min_finger_force_n < limits.max_grip_force_n
+        };
+        if !min_ok {
+            return Err(ConfigError::Field("grip.min_force_n"));
+        }
         // Holding wrench at the target pose, in the object frame at the target angle.
         let w = model.holding_wrench([target[0], target[2], target[4]]);
         let (s, c) = target[4].sin_cos_native();
@@ -337,6 +356,7 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
             policy,
             limits: PreparedLimits::new(&limits),
             margin_rad: limits.margin_rad,
+            min_finger_force_n,
         })
     }
 
@@ -499,7 +519,7 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
             *dst = ForceContact { r: *r, n: *n };
         }
         let bounds = NormalBounds {
-            min_normal: zero,
+            min_normal: self.min_finger_force_n,
             max_normal: self.limits.max_grip_force_n,
         };
         // The contacts and bounds were checked when the controller was built: the wrench is the

@@ -191,6 +191,7 @@ fn ring<const K: usize, const R: usize>() -> grasp_core::controller::ControllerS
         policy: GripPolicy::LeastSqueeze,
         margin_rad: TRIPOD.margin_rad,
         max_grip_force_n: TRIPOD.max_grip_force_n,
+        min_finger_force_n: 0.0,
         rate_hz: TRIPOD.rate_hz,
     }
 }
@@ -308,4 +309,48 @@ fn the_warm_started_min_max_controller_agrees_with_the_cold_one() {
             }
         }
     }
+}
+
+/// The tripod's least finger force: every finger pushes with at least it at every step of the
+/// rise (none is left without force, so no contact is let go), and a spec whose least force is
+/// negative, not finite or not below the limit is refused, as is any with two fingers.
+#[test]
+fn every_finger_pushes_at_least_the_least_force_and_bad_values_are_refused() {
+    use grasp_core::forces::contact_components;
+    let sut = Controller::<f64, 3, 6>::new(&TRIPOD).unwrap();
+    let min = TRIPOD.min_finger_force_n;
+    assert!(min > 0.0);
+    for i in 0..=100 {
+        let y = 0.1 * f64::from(i) / 100.0;
+        let out = sut.step(&[0.0, 0.0, y, 0.3, 0.0, 0.0]).unwrap();
+        for (j, (r, n)) in TRIPOD
+            .contacts_m
+            .iter()
+            .zip(TRIPOD.normals.iter())
+            .enumerate()
+        {
+            let c = Contact { r: *r, n: *n };
+            let (p, _) = contact_components(&c, [out.forces_n[2 * j], out.forces_n[2 * j + 1]]);
+            assert!(p >= min - 1e-9, "finger {j} at y = {y}: {p} N");
+        }
+    }
+    for bad in [-0.1, f64::NAN, f64::INFINITY, TRIPOD.max_grip_force_n] {
+        let spec = grasp_core::controller::ControllerSpec {
+            min_finger_force_n: bad,
+            ..TRIPOD
+        };
+        assert_eq!(
+            Controller::<f64, 3, 6>::new(&spec),
+            Err(ConfigError::Field("grip.min_force_n")),
+            "{bad}"
+        );
+    }
+    let two = grasp_core::controller::ControllerSpec {
+        min_finger_force_n: 0.5,
+        ..grasp_core::gains::PAPER
+    };
+    assert_eq!(
+        Controller::<f64>::new(&two),
+        Err(ConfigError::Field("grip.min_force_n"))
+    );
 }

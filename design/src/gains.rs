@@ -130,6 +130,11 @@ pub fn rust_table(s: &Scenario, gain: &[[f64; 6]]) -> String {
     let _ = writeln!(o, "        policy: GripPolicy::{:?},", spec.policy);
     let _ = writeln!(o, "        margin_rad: {:?},", spec.margin_rad);
     let _ = writeln!(o, "        max_grip_force_n: {:?},", spec.max_grip_force_n);
+    let _ = writeln!(
+        o,
+        "        min_finger_force_n: {:?},",
+        spec.min_finger_force_n
+    );
     let _ = writeln!(o, "        rate_hz: {:?},", spec.rate_hz);
     let _ = writeln!(o, "    }},");
     let _ = writeln!(o, "}}");

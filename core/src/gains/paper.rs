@@ -21,6 +21,7 @@ GainTable {
         policy: GripPolicy::MinMax,
         margin_rad: 0.03490658503988659,
         max_grip_force_n: 20.0,
+        min_finger_force_n: 0.0,
         rate_hz: 1000.0,
     },
 }

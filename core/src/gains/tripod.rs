@@ -23,6 +23,7 @@ GainTable {
         policy: GripPolicy::LeastSqueeze,
         margin_rad: 0.03490658503988659,
         max_grip_force_n: 6.0,
+        min_finger_force_n: 0.5,
         rate_hz: 1000.0,
     },
 }
