@@ -72,6 +72,10 @@ pub struct ControllerSpec<const K: usize = 2, const R: usize = 4> {
     /// Two fingers: the largest internal force |k|, N. More fingers: the largest normal force
     /// of each finger, N.
     pub max_grip_force_n: f64,
+    /// More than two fingers: the least normal force of each finger, N (`0`: a finger may
+    /// carry nothing, and the distribution may leave it without force, which lets its contact
+    /// go). Two fingers: `0` (the internal force k sets both normal forces).
+    pub min_finger_force_n: f64,
     /// Control rate, Hz.
     pub rate_hz: f64,
 }
@@ -210,6 +214,37 @@ pub struct Controller<T, const K: usize = 2, const R: usize = 4> {
     limits: PreparedLimits<T>,
     /// The friction margin of the least squeeze, radians (the least force of k > 2 fingers).
     margin_rad: T,
+    /// More than two fingers: each finger's least normal force, N.
+    min_finger_force_n: T,
+}
+
+/// The warm start of the min-max of more than two fingers, carried from one step to the next
+/// ([`Controller::step_warm`]): the largest friction angle of the last min-max answer, if any,
+/// and its change from the answer before.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WarmStart<T> {
+    last: Option<(T, T)>,
+}
+
+impl<T: Real> WarmStart<T> {
+    /// No previous answer: the next min-max is a cold start.
+    pub const fn cold() -> Self {
+        Self { last: None }
+    }
+
+    /// The bracket the next min-max tries first ([`forces::warm_bracket_rad`]), radians.
+    pub fn bracket_rad(&self) -> Option<[T; 2]> {
+        self.last
+            .map(|(theta, change)| forces::warm_bracket_rad(theta, change))
+    }
+
+    /// Records a min-max answer's angle; `None` (no answer) makes the next start cold.
+    fn update(&mut self, theta_rad: Option<T>) {
+        self.last = theta_rad.map(|t| {
+            let change = self.last.map_or(T::zero(), |(prev, _)| t - prev);
+            (t, change)
+        });
+    }
 }
 
 /// `v[2i], v[2i+1]`, zero out of range (never panics).
@@ -294,6 +329,19 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
                     LimitsError::MaxGripForce => "grip.max_force_n",
                 })
             })?;
+        // Two fingers: no least force (k sets both normal forces). More: finite, >= 0, below
+        // the largest normal force.
+        let min_finger_force_n = T::c(spec.min_finger_force_n);
+        let min_ok = if K == 2 {
+            min_finger_force_n == T::zero()
+        } else {
+            min_finger_force_n.is_finite()
+                && min_finger_force_n >= T::zero()
+                && min_finger_force_n < limits.max_grip_force_n
+        };
+        if !min_ok {
+            return Err(ConfigError::Field("grip.min_force_n"));
+        }
         // Holding wrench at the target pose, in the object frame at the target angle.
         let w = model.holding_wrench([target[0], target[2], target[4]]);
         let (s, c) = target[4].sin_cos_native();
@@ -308,6 +356,7 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
             policy,
             limits: PreparedLimits::new(&limits),
             margin_rad: limits.margin_rad,
+            min_finger_force_n,
         })
     }
 
@@ -328,6 +377,26 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
 
     /// One controller step for the measured state `[x, x', y, y', phi, phi']`.
     pub fn step(&self, state: &[T; 6]) -> Result<ControlOutput<T, K, R>, StepError> {
+        self.step_with(state, None)
+    }
+
+    /// [`Self::step`] with a warm start for the min-max of more than two fingers: `warm` holds
+    /// the largest friction angle of the previous step's min-max and is updated
+    /// ([`forces::distribute_warm`]; the same tolerance, fewer linear programs when the optimum
+    /// moved little). With two fingers, or a policy that solves no min-max, it is the same step.
+    pub fn step_warm(
+        &self,
+        state: &[T; 6],
+        warm: &mut WarmStart<T>,
+    ) -> Result<ControlOutput<T, K, R>, StepError> {
+        self.step_with(state, Some(warm))
+    }
+
+    fn step_with(
+        &self,
+        state: &[T; 6],
+        warm: Option<&mut WarmStart<T>>,
+    ) -> Result<ControlOutput<T, K, R>, StepError> {
         // One check of the sum (NaN and infinities propagate into it); the index only on failure.
         let total = state.iter().fold(T::zero(), |a, v| a + *v);
         if !total.is_finite() {
@@ -355,7 +424,7 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
         let grip = if K == 2 {
             self.two_fingers(&fe)
         } else {
-            self.distribute(&a, &fe)?
+            self.distribute(&a, &fe, warm)?
         };
         let out = ControlOutput {
             forces_n: rotate_all::<T, K, R>(&grip.forces, sin, cos),
@@ -420,7 +489,12 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
 
     /// More than two fingers: the forces of [`forces::distribute`] for the wrench `G a` of the
     /// object-frame command `a`, whose equilibrating part is `fe`.
-    fn distribute(&self, a: &[T; R], fe: &[T; R]) -> Result<Grip<T, K, R>, StepError> {
+    fn distribute(
+        &self,
+        a: &[T; R],
+        fe: &[T; R],
+        mut warm: Option<&mut WarmStart<T>>,
+    ) -> Result<Grip<T, K, R>, StepError> {
         let zero = T::zero();
         let angles = |f: &[T; R]| {
             let mut th = [zero; K];
@@ -445,17 +519,27 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
             *dst = ForceContact { r: *r, n: *n };
         }
         let bounds = NormalBounds {
-            min_normal: zero,
+            min_normal: self.min_finger_force_n,
             max_normal: self.limits.max_grip_force_n,
         };
         // The contacts and bounds were checked when the controller was built: the wrench is the
         // one input left, and it is not finite only when the command overflowed.
-        let solve = |objective: &Objective<T>| {
-            forces::distribute(&contacts, wrench, objective, &bounds).map_err(|e| match e {
-                ForceError::Wrench(_) => StepError::NonFiniteOutput,
-                other => StepError::Distribution(other),
-            })
-        };
+        let mut solve =
+            |objective: &Objective<T>| {
+                let hint = warm.as_ref().and_then(|w| w.bracket_rad());
+                let v = forces::distribute_warm(&contacts, wrench, objective, &bounds, hint)
+                    .map_err(|e| match e {
+                        ForceError::Wrench(_) => StepError::NonFiniteOutput,
+                        other => StepError::Distribution(other),
+                    });
+                if let (Some(w), Objective::MinMax) = (warm.as_deref_mut(), objective) {
+                    w.update(match v {
+                        Ok(Verdict::Optimal(d)) => Some(d.theta_max_rad),
+                        _ => None,
+                    });
+                }
+                v
+            };
         let least = Objective::LeastForce {
             mu: self.limits.mu,
             margin_rad: self.margin_rad,

@@ -55,7 +55,8 @@
 //! rule terminates without the cap; the cap is what makes the work bounded, set well above what
 //! is seen: over 100,000 random grasps per k (the distribution of `benches::forces_ref`) the
 //! largest program took 14, 26, 38, 55 and 71 pivots for k = 2, 3, 4, 5, 6. A min-max call
-//! solves at most `2 + 40` programs in `f64` (`2 + 20` in `f32`), a least-force call at most 2.
+//! solves at most `2 + 40` programs in `f64` (`2 + 20` in `f32`; with a warm start,
+//! [`distribute_warm`], at most one more), a least-force call at most 2.
 //! Each pivot costs at most `(3 + K + 1) x (5 K + 3)` multiply-adds (at most 10 x 33). So the
 //! worst case of one call is `42 x 256` pivots in `f64` (`22 x 256` in `f32`); typical counts
 //! are far lower: 210 to 270 pivots in all for a min-max call on average, 2,300 at most
@@ -313,10 +314,14 @@ struct Problem<S, const K: usize> {
     tol: Tol<S>,
 }
 
-/// A feasible point of one program: each finger's `(p, q)`, scaled.
+/// A feasible point of one program: each finger's `(p, q)`, scaled, from the tableau, and what
+/// [`Problem::finish`] needs to solve its weights afresh (`refine`).
 #[derive(Clone, Copy)]
 struct Point<S, const K: usize> {
     pq: [[S; 2]; K],
+    set: Set<S>,
+    basis: [usize; MAX_ROWS],
+    flipped: [bool; MAX_ROWS],
 }
 
 enum Lp<S, const K: usize> {
@@ -524,25 +529,14 @@ impl<S: Real, const K: usize> Problem<S, K> {
         let cols = self.columns(set);
         // Column j = 4 i + c: finger i, corner or ray c.
         let mut pcost = [zero; MAX_COLS];
-        for (i, (ri, ni)) in self.r.iter().zip(self.n.iter()).enumerate() {
-            let ti = perp(*ni);
-            for (c, (pq, vertex)) in cols.iter().enumerate() {
-                let j = 4 * i + c;
-                let f = [pq[0] * ni[0] + pq[1] * ti[0], pq[0] * ni[1] + pq[1] * ti[1]];
-                let entries = [f[0], f[1], ri[0] * f[1] - ri[1] * f[0]];
-                for (row, e) in t.a.iter_mut().zip(entries) {
-                    if let Some(x) = row.get_mut(j) {
-                        *x = e;
-                    }
+        for j in 0..nw {
+            for (row, e) in t.a.iter_mut().zip(self.column(&cols, j)).take(m) {
+                if let Some(x) = row.get_mut(j) {
+                    *x = e;
                 }
-                if *vertex {
-                    if let Some(x) = t.a.get_mut(3 + i).and_then(|row| row.get_mut(j)) {
-                        *x = S::one();
-                    }
-                }
-                if let Some(x) = pcost.get_mut(j) {
-                    *x = pq[0];
-                }
+            }
+            if let (Some(x), Some((pq, _))) = (pcost.get_mut(j), cols.get(j % 4)) {
+                *x = pq[0];
             }
         }
         for (bi, w) in t.b.iter_mut().zip(self.w) {
@@ -552,8 +546,16 @@ impl<S: Real, const K: usize> Problem<S, K> {
             *bi = S::one();
         }
         // Non-negative right-hand sides, then one artificial per row.
-        for (i, (row, bi)) in t.a.iter_mut().zip(t.b.iter_mut()).take(m).enumerate() {
+        let mut flipped = [false; MAX_ROWS];
+        for (i, ((row, bi), fl)) in
+            t.a.iter_mut()
+                .zip(t.b.iter_mut())
+                .zip(flipped.iter_mut())
+                .take(m)
+                .enumerate()
+        {
             if *bi < zero {
+                *fl = true;
                 for x in row.iter_mut().take(nw) {
                     *x = -*x;
                 }
@@ -579,9 +581,22 @@ impl<S: Real, const K: usize> Problem<S, K> {
         let run = t.optimise(nw + m, &mut cost, &mut z, tol.pivot);
         *pivots += t.pivots;
         run?;
-        // z is minus the sum of the artificials.
+        // z is minus the sum of the artificials. On a residual above the tolerance, the sum
+        // is computed again from the basis (`refine`): the tableau's value carries the rounding
+        // of every pivot, and on ill-conditioned grasps it alone called feasible programs
+        // infeasible.
         if -z > tol.feasible {
-            return Ok(Lp::Infeasible);
+            let again = self.refine(&cols, &t.basis, m, &flipped).map(|xb| {
+                t.basis
+                    .iter()
+                    .zip(xb.iter())
+                    .take(m)
+                    .filter(|(&bv, _)| bv >= nw)
+                    .fold(zero, |sum, (_, &v)| sum + v)
+            });
+            if again.is_none_or(|sum| sum > tol.feasible) {
+                return Ok(Lp::Infeasible);
+            }
         }
         if least {
             // Drive the artificials out of the basis where a weight column can replace them.
@@ -623,9 +638,24 @@ impl<S: Real, const K: usize> Problem<S, K> {
             *pivots += t.pivots - before;
             run?;
         }
-        // The weights, then each finger's (p, q).
+        Ok(Lp::Feasible(Point {
+            pq: Self::point(&cols, &t.basis, &t.b),
+            set,
+            basis: t.basis,
+            flipped,
+        }))
+    }
+
+    /// Each finger's `(p, q)` from the values of the basic variables.
+    fn point(
+        cols: &[([S; 2], bool); 4],
+        basis: &[usize; MAX_ROWS],
+        basic: &[S; MAX_ROWS],
+    ) -> [[S; 2]; K] {
+        let zero = S::zero();
+        let (m, nw) = (3 + K, 4 * K);
         let mut x = [zero; MAX_COLS];
-        for (&bv, &bi) in t.basis.iter().zip(t.b.iter()).take(m) {
+        for (&bv, &bi) in basis.iter().zip(basic.iter()).take(m) {
             if bv < nw {
                 if let Some(v) = x.get_mut(bv) {
                     *v = bi;
@@ -640,7 +670,106 @@ impl<S: Real, const K: usize> Problem<S, K> {
                 f[1] += wgt * corner[1];
             }
         }
-        Ok(Lp::Feasible(Point { pq }))
+        pq
+    }
+
+    /// Column `j = 4 i + c` of the equality rows (before any row is negated): finger `i`'s
+    /// corner or ray `c` as a force and torque, then a one in finger `i`'s convexity row when
+    /// `c` is a corner.
+    fn column(&self, cols: &[([S; 2], bool); 4], j: usize) -> [S; MAX_ROWS] {
+        let mut e = [S::zero(); MAX_ROWS];
+        let (i, c) = (j / 4, j % 4);
+        let (Some(ri), Some(ni), Some((pq, vertex))) = (self.r.get(i), self.n.get(i), cols.get(c))
+        else {
+            return e;
+        };
+        let ti = perp(*ni);
+        let f = [pq[0] * ni[0] + pq[1] * ti[0], pq[0] * ni[1] + pq[1] * ti[1]];
+        for (x, v) in e.iter_mut().zip([f[0], f[1], ri[0] * f[1] - ri[1] * f[0]]) {
+            *x = v;
+        }
+        if *vertex {
+            if let Some(x) = e.get_mut(3 + i) {
+                *x = S::one();
+            }
+        }
+        e
+    }
+
+    /// The values of the basic variables of the final basis, solved afresh from the original
+    /// columns: `B x_B = [w, 1, ..., 1]` by Gaussian elimination with partial pivoting on the
+    /// `m x m` basis matrix (an artificial's column is the unit vector of its row, negated where
+    /// the row was). The tableau's own right-hand side carries the rounding of every pivot: on
+    /// ill-conditioned grasps (friction angles near 90 degrees, force limits far above the
+    /// wrench) that moved equilibrium by more than 1e-8 of the force limit; this is the
+    /// accuracy of one `m x m` solve. `None` (the tableau's values are used) when the matrix is
+    /// numerically singular or a weight comes out below `-tol.feasible`.
+    fn refine(
+        &self,
+        cols: &[([S; 2], bool); 4],
+        basis: &[usize; MAX_ROWS],
+        m: usize,
+        flipped: &[bool; MAX_ROWS],
+    ) -> Option<[S; MAX_ROWS]> {
+        let (zero, one) = (S::zero(), S::one());
+        let nw = 4 * K;
+        // Row-major basis matrix with the right-hand side as its last column.
+        let mut a = [[zero; MAX_ROWS + 1]; MAX_ROWS];
+        for (k, &bv) in basis.iter().enumerate().take(m) {
+            let col = if bv < nw {
+                self.column(cols, bv)
+            } else {
+                let mut e = [zero; MAX_ROWS];
+                let i = bv - nw;
+                if let (Some(x), Some(&fl)) = (e.get_mut(i), flipped.get(i)) {
+                    *x = if fl { -one } else { one };
+                }
+                e
+            };
+            for (row, v) in a.iter_mut().zip(col).take(m) {
+                *row.get_mut(k)? = v;
+            }
+        }
+        for (i, row) in a.iter_mut().enumerate().take(m) {
+            *row.get_mut(m)? = if i < 3 { *self.w.get(i)? } else { one };
+        }
+        for c in 0..m {
+            // Partial pivoting: the largest entry of column c at or below row c.
+            let mut p = c;
+            for r in c + 1..m {
+                if a.get(r)?.get(c)?.abs() > a.get(p)?.get(c)?.abs() {
+                    p = r;
+                }
+            }
+            a.swap(c, p);
+            let prow = *a.get(c)?;
+            let piv = *prow.get(c)?;
+            if piv.abs() <= self.tol.pivot {
+                return None;
+            }
+            for row in a.iter_mut().take(m).skip(c + 1) {
+                let f = *row.get(c)? / piv;
+                if f != zero {
+                    for (x, pv) in row.iter_mut().zip(prow.iter()).take(m + 1).skip(c) {
+                        *x -= f * *pv;
+                    }
+                }
+            }
+        }
+        let mut x = [zero; MAX_ROWS];
+        for c in (0..m).rev() {
+            let row = a.get(c)?;
+            let mut v = *row.get(m)?;
+            for (aij, xj) in row.iter().zip(x.iter()).take(m).skip(c + 1) {
+                v -= *aij * *xj;
+            }
+            let xc = v / *row.get(c)?;
+            if !xc.is_finite() || xc < -self.tol.feasible {
+                return None;
+            }
+            *x.get_mut(c)? = xc;
+        }
+        Some(x)
     }
 
     /// The largest friction angle of a point; fingers without force do not count, a finger
@@ -662,7 +791,18 @@ impl<S: Real, const K: usize> Problem<S, K> {
         theta
     }
 
+    /// The answer from the point of the program that gave it, its weights solved afresh from
+    /// the original columns of its basis where that works (`refine`; once per call, not per
+    /// program: the bisection only needs each program's verdict and largest angle).
     fn finish(&self, pt: &Point<S, K>, iterations: u32) -> Distribution<S, K> {
+        let cols = self.columns(pt.set);
+        let refined = self
+            .refine(&cols, &pt.basis, 3 + K, &pt.flipped)
+            .map(|basic| Point {
+                pq: Self::point(&cols, &pt.basis, &basic),
+                ..*pt
+            });
+        let pt = refined.as_ref().unwrap_or(pt);
         let mut forces = [[S::zero(); 2]; K];
         let mut total = S::zero();
         for ((f, [p, q]), n) in forces.iter_mut().zip(pt.pq).zip(self.n.iter()) {
@@ -679,22 +819,52 @@ impl<S: Real, const K: usize> Problem<S, K> {
         }
     }
 
-    fn min_max(&self) -> Result<Verdict<S, K>, ForceError> {
+    /// The min-max; `warm`: the bracket to try first (see [`distribute_warm`]).
+    fn min_max(&self, warm: Option<[S; 2]>) -> Result<Verdict<S, K>, ForceError> {
         let mut pivots = 0u32;
-        let strip = match self.solve(Set::Strip, false, &mut pivots)? {
-            Lp::Feasible(pt) => pt,
-            Lp::Infeasible => return Ok(Verdict::Infeasible(Infeasibility::Bounds)),
-        };
         let mut lo = S::zero();
         let mut hi = S::frac_pi_2();
         let mut best: Option<Point<S, K>> = None;
-        let strip_theta = self.theta_max(&strip);
-        if strip_theta < hi {
-            hi = strip_theta;
-            best = Some(strip);
+        // Warm start: the cones at the upper and the lower end of the guessed bracket. A
+        // feasible upper cone is a feasible point and an upper bound (the strip is then not
+        // needed); an infeasible lower cone is a lower bound above zero (so is the zero cone).
+        // A probe that fails only moves the other end, and the cold steps below take over.
+        if let Some([down, up]) = warm.filter(|[a, b]| a.is_finite() && b.is_finite() && a < b) {
+            if up > lo && up < hi {
+                match self.solve(Set::Cone(up.tan_native()), false, &mut pivots)? {
+                    Lp::Feasible(pt) => {
+                        hi = min(up, self.theta_max(&pt));
+                        best = Some(pt);
+                    }
+                    Lp::Infeasible => lo = up,
+                }
+            }
+            if best.is_some() && down > lo && down < hi {
+                match self.solve(Set::Cone(down.tan_native()), false, &mut pivots)? {
+                    Lp::Feasible(pt) => {
+                        hi = min(down, self.theta_max(&pt));
+                        best = Some(pt);
+                    }
+                    Lp::Infeasible => lo = down,
+                }
+            }
         }
-        if let Lp::Feasible(pt) = self.solve(Set::Cone(S::zero()), false, &mut pivots)? {
-            return Ok(Verdict::Optimal(self.finish(&pt, pivots)));
+        if best.is_none() {
+            let strip = match self.solve(Set::Strip, false, &mut pivots)? {
+                Lp::Feasible(pt) => pt,
+                Lp::Infeasible => return Ok(Verdict::Infeasible(Infeasibility::Bounds)),
+            };
+            let strip_theta = self.theta_max(&strip);
+            if strip_theta < hi {
+                hi = strip_theta;
+                best = Some(strip);
+            }
+        }
+        // A lower bound above zero means the zero cone has no point either.
+        if lo == S::zero() {
+            if let Lp::Feasible(pt) = self.solve(Set::Cone(S::zero()), false, &mut pivots)? {
+                return Ok(Verdict::Optimal(self.finish(&pt, pivots)));
+            }
         }
         let width = minmax_tolerance_rad::<S>();
         for _ in 0..bisection_steps::<S>() {
@@ -742,11 +912,53 @@ pub fn distribute<S: Real, const K: usize>(
     objective: &Objective<S>,
     bounds: &NormalBounds<S>,
 ) -> Result<Verdict<S, K>, ForceError> {
+    distribute_warm(contacts, wrench, objective, bounds, None)
+}
+
+/// [`distribute`] with a warm start for the min-max: `bracket_rad = [a, b]`, a guess of the
+/// interval that holds the optimal angle (from the previous controller step's answer, on a
+/// nearby wrench: [`warm_bracket_rad`]), is tried first: the cone of half-angle `b` (feasible:
+/// an upper bound and a point) and the cone of `a` (infeasible: a lower bound), and the
+/// bisection continues inside `[a, b]` instead of `[0, 90 degrees]`: in `f32`, with a bracket
+/// of `2^-n` of the cold one, `n - 2` programs fewer when the guess holds the optimum. When it
+/// does not, the probe that failed only moves the other end of the cold bracket, and the call
+/// costs at most one program more than a cold one (`3 + 20` programs in `f32`, `3 + 40` in
+/// `f64`). The answer has the same tolerance as a cold call: its `theta_max_rad` is the largest
+/// angle of its forces and exceeds the exact min-max by at most [`minmax_tolerance_rad`] (plus
+/// the effect of the programs' feasibility tolerance); the forces themselves may differ from a
+/// cold call's where the optimum is not unique. `None`, or ends that are not finite or not in
+/// order, is a cold start (the same call, bit for bit, as [`distribute`]); an end outside
+/// `(0, 90 degrees)` is not tried; least force ignores the bracket.
+pub fn distribute_warm<S: Real, const K: usize>(
+    contacts: &[Contact<S>; K],
+    wrench: [S; 3],
+    objective: &Objective<S>,
+    bounds: &NormalBounds<S>,
+    bracket_rad: Option<[S; 2]>,
+) -> Result<Verdict<S, K>, ForceError> {
     let problem = Problem::new(contacts, wrench, objective, bounds)?;
     match *objective {
-        Objective::MinMax => problem.min_max(),
+        Objective::MinMax => problem.min_max(bracket_rad),
         Objective::LeastForce { mu, margin_rad } => problem.least_force(mu, margin_rad),
     }
+}
+
+/// The least half-width of a warm bracket, radians: `(pi/2) 2^-10`, 0.088 degrees.
+pub fn warm_half_width_rad<S: Real>() -> S {
+    let mut w = S::frac_pi_2();
+    for _ in 0..10 {
+        w /= S::TWO;
+    }
+    w
+}
+
+/// The bracket a controller step tries first ([`distribute_warm`]), from the last two answers:
+/// the last angle `theta_rad` moved on by its last change `change_rad` (zero after one answer),
+/// give or take half that change and at least [`warm_half_width_rad`].
+pub fn warm_bracket_rad<S: Real>(theta_rad: S, change_rad: S) -> [S; 2] {
+    let centre = theta_rad + change_rad;
+    let w = max(warm_half_width_rad::<S>(), change_rad.abs() / S::TWO);
+    [centre - w, centre + w]
 }
 
 /// The wrench `[fx, fy, tau]` that forces at the contacts produce on the object.

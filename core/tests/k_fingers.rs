@@ -191,6 +191,7 @@ fn ring<const K: usize, const R: usize>() -> grasp_core::controller::ControllerS
         policy: GripPolicy::LeastSqueeze,
         margin_rad: TRIPOD.margin_rad,
         max_grip_force_n: TRIPOD.max_grip_force_n,
+        min_finger_force_n: 0.0,
         rate_hz: TRIPOD.rate_hz,
     }
 }
@@ -243,4 +244,113 @@ fn four_five_and_six_fingers_on_a_ring_hold_the_load_within_the_limit() {
     ring_holds::<4, 8>();
     ring_holds::<5, 10>();
     ring_holds::<6, 12>();
+}
+
+/// The min-max controller of the tripod in its closed loop, stepped with and without the warm
+/// start on the same states: the same source and status at every step, the command balancing the
+/// same wrench, and the largest friction angle within the bisection tolerance of the cold one
+/// (plus the linear programs' feasibility tolerance) in f64; in f32 as close to the f64 angle as
+/// the cold step's.
+#[test]
+fn the_warm_started_min_max_controller_agrees_with_the_cold_one() {
+    use grasp_core::controller::WarmStart;
+    use grasp_core::forces::minmax_tolerance_rad;
+    let c64 = Controller::<f64, 3, 6>::with_policy(&TRIPOD, GripPolicy::MinMax).unwrap();
+    let c32 = Controller::<f32, 3, 6>::with_policy(&TRIPOD, GripPolicy::MinMax).unwrap();
+    let (mut w64, mut w32) = (WarmStart::cold(), WarmStart::cold());
+    let dt = 1.0 / TRIPOD.rate_hz;
+    let mut x = TRIPOD.initial_state;
+    let largest = |t: &[f64; 3]| {
+        t.iter()
+            .copied()
+            .filter(|a| *a < core::f64::consts::FRAC_PI_2)
+            .fold(0.0, f64::max)
+    };
+    for n in 0..400 {
+        let cold = c64.step(&x).unwrap();
+        let warm = c64.step_warm(&x, &mut w64).unwrap();
+        assert_eq!(
+            (cold.source, cold.status),
+            (warm.source, warm.status),
+            "step {n}"
+        );
+        let (wc, ww) = (wrench(&cold.forces_n), wrench(&warm.forces_n));
+        for (a, b) in wc.iter().zip(ww) {
+            assert!((a - b).abs() < 1e-9, "step {n}: {wc:?} {ww:?}");
+        }
+        let (tc, tw) = (largest(&cold.theta_rad), largest(&warm.theta_rad));
+        assert!(
+            (tc - tw).abs() <= minmax_tolerance_rad::<f64>() + 1e-9,
+            "step {n}: cold {tc} warm {tw}"
+        );
+        assert!(w64.bracket_rad().is_some());
+        let x32 = x.map(|v| v as f32);
+        let cold32 = c32.step(&x32).unwrap();
+        let warm32 = c32.step_warm(&x32, &mut w32).unwrap();
+        let l32 = |t: &[f32; 3]| {
+            t.iter()
+                .copied()
+                .filter(|a| *a < core::f32::consts::FRAC_PI_2)
+                .fold(0.0f32, f32::max)
+        };
+        // In f32 the programs' feasibility tolerance (1e-5 of the force limit) dominates: the
+        // warm answer is as close to the f64 min-max as the cold one (within 1e-5 rad, and the
+        // f32 bisection tolerance).
+        let err = |t: &[f32; 3]| (f64::from(l32(t)) - tc).abs();
+        let (ec, ew) = (err(&cold32.theta_rad), err(&warm32.theta_rad));
+        assert!(
+            ew <= ec.max(1e-5) + f64::from(minmax_tolerance_rad::<f32>()),
+            "step {n}: f32 warm {ew} cold {ec} from the f64 angle {tc}"
+        );
+        for _ in 0..10 {
+            let d = deriv(&x, &cold.forces_n);
+            for (xi, di) in x.iter_mut().zip(d) {
+                *xi += di * dt / 10.0;
+            }
+        }
+    }
+}
+
+/// The tripod's least finger force: every finger pushes with at least it at every step of the
+/// rise (none is left without force, so no contact is let go), and a spec whose least force is
+/// negative, not finite or not below the limit is refused, as is any with two fingers.
+#[test]
+fn every_finger_pushes_at_least_the_least_force_and_bad_values_are_refused() {
+    use grasp_core::forces::contact_components;
+    let sut = Controller::<f64, 3, 6>::new(&TRIPOD).unwrap();
+    let min = TRIPOD.min_finger_force_n;
+    assert!(min > 0.0);
+    for i in 0..=100 {
+        let y = 0.1 * f64::from(i) / 100.0;
+        let out = sut.step(&[0.0, 0.0, y, 0.3, 0.0, 0.0]).unwrap();
+        for (j, (r, n)) in TRIPOD
+            .contacts_m
+            .iter()
+            .zip(TRIPOD.normals.iter())
+            .enumerate()
+        {
+            let c = Contact { r: *r, n: *n };
+            let (p, _) = contact_components(&c, [out.forces_n[2 * j], out.forces_n[2 * j + 1]]);
+            assert!(p >= min - 1e-9, "finger {j} at y = {y}: {p} N");
+        }
+    }
+    for bad in [-0.1, f64::NAN, f64::INFINITY, TRIPOD.max_grip_force_n] {
+        let spec = grasp_core::controller::ControllerSpec {
+            min_finger_force_n: bad,
+            ..TRIPOD
+        };
+        assert_eq!(
+            Controller::<f64, 3, 6>::new(&spec),
+            Err(ConfigError::Field("grip.min_force_n")),
+            "{bad}"
+        );
+    }
+    let two = grasp_core::controller::ControllerSpec {
+        min_finger_force_n: 0.5,
+        ..grasp_core::gains::PAPER
+    };
+    assert_eq!(
+        Controller::<f64>::new(&two),
+        Err(ConfigError::Field("grip.min_force_n"))
+    );
 }
