@@ -176,12 +176,10 @@ fn the_tripod_holds_its_part_at_the_target_within_the_force_limit_and_inside_the
 }
 
 /// The whole run, the start included: no contact lost, every finger loaded in every period.
-/// Fails today: for 0.012 to 0.051 s, while the bottom finger alone lifts the part off the
-/// springs' rest pose, the controller commands exactly zero force to fingers 2 and 3
-/// (`core::controller` asks `forces::distribute` for `min_normal = 0`, so the least force leaves
-/// them unused), which the plant's contact model takes as two fingers letting go.
+/// The scenario's `grip.min_force_n` (0.5 N) is what makes this hold: with no least force the
+/// controller left fingers 2 and 3 without any force for 0.012 to 0.051 s, while the bottom
+/// finger alone lifted the part, and the plant counted two contacts let go.
 #[test]
-#[ignore = "the controller releases fingers 2 and 3 for 0.012-0.051 s (min_normal = 0 in core::controller): 2 contact losses"]
 fn the_tripod_keeps_every_finger_loaded_from_the_first_period_without_losing_a_contact() {
     let dir = Scratch::new("tripod-strict");
     let (sum, loads) = tripod_run(&dir.0);
