@@ -53,10 +53,13 @@ const MAX_PIL_FLASH: u64 = 32 * 1024;
 const MAX_PIL_RAM: u64 = 4 * 1024;
 const MAX_PIL_STACK: u64 = 2 * 1024;
 /// Budgets of the three-finger controller (issue 12), from what it measures (see REPORT.md):
-/// the least-squeeze step fits a 1 kHz loop far below 100 MHz; the min-max step does not fit one
-/// at 100 MHz, and its budget only guards against a regression.
-const MAX_K3_INSTR_PER_STEP: u64 = 20_000;
-const MAX_K3_MINMAX_INSTR_PER_STEP: u64 = 300_000;
+/// the least-squeeze step fits a 1 kHz loop below 100 MHz; the min-max step does not fit one
+/// at 100 MHz, and its budget only guards against a regression. Both were raised when every
+/// finger got its least normal force (`grip.min_force_n` 0.5 N: programs with a lower bound
+/// above zero take more pivots; least squeeze from max 12,537 to 35,427 instructions, min-max
+/// from 289,130 to 399,393) and when the answer's weights were solved afresh from its basis.
+const MAX_K3_INSTR_PER_STEP: u64 = 40_000;
+const MAX_K3_MINMAX_INSTR_PER_STEP: u64 = 450_000;
 const MAX_K3_STEP_STACK: u64 = 4 * 1024;
 /// The f32 min-max, cold or warm, lies within this of the f64 one: the f32 bisection tolerance
 /// (`minmax_tolerance_rad::<f32>()`, 1.5e-6 rad) and the linear programs' feasibility tolerance
@@ -1422,7 +1425,7 @@ fn report(o: &Opts) -> Res<bool> {
         "\n## Three fingers (k = 3): the tripod controller\n\n\
          `Controller<f32, 3, 6>` built from the compiled table `gains::TRIPOD` \
          (scenarios/tripod.toml: three fingers lift a part against 9 N that no two of them could \
-         hold, least squeeze with a 2 degree margin, 6 N per finger) runs {} closed-loop steps \
+         hold, least squeeze with a 2 degree margin, 6 N per finger at most and 0.5 N at least) runs {} closed-loop steps \
          of 1 ms (`grasp-fw-tripod`; `firmware/src/tripod.rs`: the scenario's rigid body on its \
          springs under the commanded forces, 10 substeps a period) from rest towards the target \
          (y = {} m at the last step, target {} m). The min-max controller of the same grasp \
