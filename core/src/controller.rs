@@ -592,13 +592,7 @@ impl<T: Real, const K: usize, const R: usize> Controller<T, K, R> {
             at_limit |= c.normal_n >= near;
         }
         pushing &= used > 0;
-        let status = if !pushing {
-            GripStatus::Pulling
-        } else if inside {
-            GripStatus::Held
-        } else {
-            GripStatus::SlipRisk
-        };
+        let status = GripStatus::of(pushing, inside);
         Ok(Grip {
             forces,
             k_n: internal_sq.root(),

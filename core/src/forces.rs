@@ -321,7 +321,6 @@ struct Point<S, const K: usize> {
     pq: [[S; 2]; K],
     set: Set<S>,
     basis: [usize; MAX_ROWS],
-    flipped: [bool; MAX_ROWS],
 }
 
 enum Lp<S, const K: usize> {
@@ -539,23 +538,12 @@ impl<S: Real, const K: usize> Problem<S, K> {
                 *x = pq[0];
             }
         }
-        for (bi, w) in t.b.iter_mut().zip(self.w) {
-            *bi = w;
-        }
-        for bi in t.b.iter_mut().take(m).skip(3) {
-            *bi = S::one();
+        for (i, bi) in t.b.iter_mut().take(m).enumerate() {
+            *bi = self.rhs(i);
         }
         // Non-negative right-hand sides, then one artificial per row.
-        let mut flipped = [false; MAX_ROWS];
-        for (i, ((row, bi), fl)) in
-            t.a.iter_mut()
-                .zip(t.b.iter_mut())
-                .zip(flipped.iter_mut())
-                .take(m)
-                .enumerate()
-        {
+        for (i, (row, bi)) in t.a.iter_mut().zip(t.b.iter_mut()).take(m).enumerate() {
             if *bi < zero {
-                *fl = true;
                 for x in row.iter_mut().take(nw) {
                     *x = -*x;
                 }
@@ -586,7 +574,7 @@ impl<S: Real, const K: usize> Problem<S, K> {
         // of every pivot, and on ill-conditioned grasps it alone called feasible programs
         // infeasible.
         if -z > tol.feasible {
-            let again = self.refine(&cols, &t.basis, m, &flipped).map(|xb| {
+            let again = self.refine(&cols, &t.basis).map(|xb| {
                 t.basis
                     .iter()
                     .zip(xb.iter())
@@ -642,7 +630,6 @@ impl<S: Real, const K: usize> Problem<S, K> {
             pq: Self::point(&cols, &t.basis, &t.b),
             set,
             basis: t.basis,
-            flipped,
         }))
     }
 
@@ -696,10 +683,15 @@ impl<S: Real, const K: usize> Problem<S, K> {
         e
     }
 
+    /// Right-hand side of equality row `i`: the scaled wrench, then a one per finger.
+    fn rhs(&self, i: usize) -> S {
+        self.w.get(i).copied().unwrap_or_else(S::one)
+    }
+
     /// The values of the basic variables of the final basis, solved afresh from the original
     /// columns: `B x_B = [w, 1, ..., 1]` by Gaussian elimination with partial pivoting on the
     /// `m x m` basis matrix (an artificial's column is the unit vector of its row, negated where
-    /// the row was). The tableau's own right-hand side carries the rounding of every pivot: on
+    /// the row was: where its right-hand side is negative). The tableau's own right-hand side carries the rounding of every pivot: on
     /// ill-conditioned grasps (friction angles near 90 degrees, force limits far above the
     /// wrench) that moved equilibrium by more than 1e-8 of the force limit; this is the
     /// accuracy of one `m x m` solve. `None` (the tableau's values are used) when the matrix is
@@ -708,11 +700,9 @@ impl<S: Real, const K: usize> Problem<S, K> {
         &self,
         cols: &[([S; 2], bool); 4],
         basis: &[usize; MAX_ROWS],
-        m: usize,
-        flipped: &[bool; MAX_ROWS],
     ) -> Option<[S; MAX_ROWS]> {
         let (zero, one) = (S::zero(), S::one());
-        let nw = 4 * K;
+        let (m, nw) = (3 + K, 4 * K);
         // Row-major basis matrix with the right-hand side as its last column.
         let mut a = [[zero; MAX_ROWS + 1]; MAX_ROWS];
         for (k, &bv) in basis.iter().enumerate().take(m) {
@@ -721,8 +711,8 @@ impl<S: Real, const K: usize> Problem<S, K> {
             } else {
                 let mut e = [zero; MAX_ROWS];
                 let i = bv - nw;
-                if let (Some(x), Some(&fl)) = (e.get_mut(i), flipped.get(i)) {
-                    *x = if fl { -one } else { one };
+                if let Some(x) = e.get_mut(i) {
+                    *x = if self.rhs(i) < zero { -one } else { one };
                 }
                 e
             };
@@ -731,7 +721,7 @@ impl<S: Real, const K: usize> Problem<S, K> {
             }
         }
         for (i, row) in a.iter_mut().enumerate().take(m) {
-            *row.get_mut(m)? = if i < 3 { *self.w.get(i)? } else { one };
+            *row.get_mut(m)? = self.rhs(i);
         }
         for c in 0..m {
             // Partial pivoting: the largest entry of column c at or below row c.
@@ -796,12 +786,10 @@ impl<S: Real, const K: usize> Problem<S, K> {
     /// program: the bisection only needs each program's verdict and largest angle).
     fn finish(&self, pt: &Point<S, K>, iterations: u32) -> Distribution<S, K> {
         let cols = self.columns(pt.set);
-        let refined = self
-            .refine(&cols, &pt.basis, 3 + K, &pt.flipped)
-            .map(|basic| Point {
-                pq: Self::point(&cols, &pt.basis, &basic),
-                ..*pt
-            });
+        let refined = self.refine(&cols, &pt.basis).map(|basic| Point {
+            pq: Self::point(&cols, &pt.basis, &basic),
+            ..*pt
+        });
         let pt = refined.as_ref().unwrap_or(pt);
         let mut forces = [[S::zero(); 2]; K];
         let mut total = S::zero();

@@ -197,6 +197,18 @@ pub enum GripStatus {
 }
 
 impl GripStatus {
+    /// The status of forces of which every finger pushes (`pushing`) or not, all inside their
+    /// friction cones (`inside`) or not: a finger that pulls outranks a force outside its cone.
+    pub const fn of(pushing: bool, inside: bool) -> Self {
+        if !pushing {
+            Self::Pulling
+        } else if inside {
+            Self::Held
+        } else {
+            Self::SlipRisk
+        }
+    }
+
     /// The snake_case name of the variant (`"held"`, `"slip_risk"`, `"pulling"`).
     pub const fn name(self) -> &'static str {
         match self {
@@ -292,13 +304,7 @@ fn finish<T: Real>(
         pushing &= n > T::zero();
         inside &= (l.a + k * l.b).abs() <= limits.mu * n;
     }
-    let status = if !pushing {
-        GripStatus::Pulling
-    } else if inside {
-        GripStatus::Held
-    } else {
-        GripStatus::SlipRisk
-    };
+    let status = GripStatus::of(pushing, inside);
     GripDecision {
         k_n: k,
         theta_rad: theta,

@@ -168,22 +168,30 @@ fn protocol_version_mismatch_is_refused_by_the_controller() {
         .args(["--run-id", &id, "--wait", "event", "--fifo", "0"])
         .env("GRASP_PROTOCOL_VERSION_OVERRIDE", "1");
     let plant = Guard::spawn("plant-sim", plant);
+    assert_controller_refused_the_plant(
+        ctl,
+        plant,
+        &id,
+        "protocol version mismatch: this build speaks 2, peer sent 1",
+    );
+}
+
+/// rt-loop refused the plant's samples (exit 4, `expected` in its stderr), the plant did not
+/// carry on without it, and no service of the run is left behind.
+fn assert_controller_refused_the_plant(ctl: Guard, plant: Guard, id: &str, expected: &str) {
     let c = ctl.wait(Duration::from_secs(30));
     let p = plant.wait(Duration::from_secs(30));
     assert_eq!(c.status.code(), Some(4), "{}", describe(c.status, &c));
     let err = String::from_utf8_lossy(&c.stderr);
-    assert!(
-        err.contains("protocol version mismatch: this build speaks 2, peer sent 1"),
-        "{err}"
-    );
+    assert!(err.contains(expected), "expected {expected:?} in: {err}");
     assert!(
         !p.status.success(),
         "the plant must not carry on without its controller"
     );
     assert!(
-        services_named(&id).is_empty(),
+        services_named(id).is_empty(),
         "stale services: {:?}",
-        services_named(&id)
+        services_named(id)
     );
 }
 
@@ -297,25 +305,12 @@ fn a_plant_with_another_number_of_contacts_is_refused_by_the_controller_naming_b
         "--run-id", &id, "--wait", "event", "--fifo", "0", "--mode", "lockstep",
     ]);
     let plant = Guard::spawn("plant-sim", plant);
-    let c = ctl.wait(Duration::from_secs(30));
-    let p = plant.wait(Duration::from_secs(30));
-    assert_eq!(c.status.code(), Some(4), "{}", describe(c.status, &c));
-    let err = String::from_utf8_lossy(&c.stderr);
-    assert!(
-        err.contains(
-            "refusing the plant's samples: finger count mismatch: this side's scenario has 3 \
-             contacts, peer sent n_contacts = 2"
-        ),
-        "{err}"
-    );
-    assert!(
-        !p.status.success(),
-        "the plant must not carry on without its controller"
-    );
-    assert!(
-        services_named(&id).is_empty(),
-        "stale services: {:?}",
-        services_named(&id)
+    assert_controller_refused_the_plant(
+        ctl,
+        plant,
+        &id,
+        "refusing the plant's samples: finger count mismatch: this side's scenario has 3 \
+         contacts, peer sent n_contacts = 2",
     );
 }
 

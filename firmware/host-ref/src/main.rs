@@ -56,8 +56,8 @@ const MAX_PIL_STACK: u64 = 2 * 1024;
 /// the least-squeeze step fits a 1 kHz loop below 100 MHz; the min-max step does not fit one
 /// at 100 MHz, and its budget only guards against a regression. Both were raised when every
 /// finger got its least normal force (`grip.min_force_n` 0.5 N: programs with a lower bound
-/// above zero take more pivots; least squeeze from max 12,537 to 35,427 instructions, min-max
-/// from 289,130 to 399,393) and when the answer's weights were solved afresh from its basis.
+/// above zero take more pivots; least squeeze from max 12,537 to about 35,000 instructions,
+/// min-max from 289,130 to about 395,000) and when the answer's weights were solved afresh from its basis.
 const MAX_K3_INSTR_PER_STEP: u64 = 40_000;
 const MAX_K3_MINMAX_INSTR_PER_STEP: u64 = 450_000;
 const MAX_K3_STEP_STACK: u64 = 4 * 1024;
@@ -1086,6 +1086,18 @@ fn trace(o: &Opts) -> Res<bool> {
 // ---------------------------------------------------------------------------------------------
 // Report
 
+/// One budget table of REPORT.md: measure, value, budget and ok / **FAIL** per row.
+fn budget_table(md: &mut String, rows: &[(String, String, String, bool)]) {
+    let _ = writeln!(md, "| Measure | Value | Budget | |");
+    let _ = writeln!(md, "|---|---|---|---|");
+    for (m, v, b, pass) in rows {
+        let _ = writeln!(
+            md,
+            "| {m} | {v} | {b} | {} |",
+            if *pass { "ok" } else { "**FAIL**" }
+        );
+    }
+}
 fn report(o: &Opts) -> Res<bool> {
     let path = o.path("results")?;
     let out = o.path("out")?;
@@ -1411,15 +1423,7 @@ fn report(o: &Opts) -> Res<bool> {
         get("agree_samples"),
         if ok { "PASS" } else { "FAIL" }
     );
-    let _ = writeln!(md, "| Measure | Value | Budget | |");
-    let _ = writeln!(md, "|---|---|---|---|");
-    for (m, v, b, pass) in &rows {
-        let _ = writeln!(
-            md,
-            "| {m} | {v} | {b} | {} |",
-            if *pass { "ok" } else { "**FAIL**" }
-        );
-    }
+    budget_table(&mut md, &rows);
     let _ = writeln!(
         md,
         "\n## Three fingers (k = 3): the tripod controller\n\n\
@@ -1438,15 +1442,7 @@ fn report(o: &Opts) -> Res<bool> {
         get("k3_minmax_steps"),
         get("k3_minmax_from")
     );
-    let _ = writeln!(md, "| Measure | Value | Budget | |");
-    let _ = writeln!(md, "|---|---|---|---|");
-    for (m, v, b, pass) in &rows3 {
-        let _ = writeln!(
-            md,
-            "| {m} | {v} | {b} | {} |",
-            if *pass { "ok" } else { "**FAIL**" }
-        );
-    }
+    budget_table(&mut md, &rows3);
     let _ = writeln!(
         md,
         "\nWhat the loop did (sources and statuses of the steps): least squeeze {} (status {}; a finger at the 6 N limit in {} \
