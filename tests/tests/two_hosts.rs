@@ -224,3 +224,83 @@ fn a_peer_with_another_protocol_version_is_refused_across_the_tunnel() {
         format!("protocol version mismatch: this build speaks {ours}, peer sent {theirs}");
     assert!(log.contains(&expected), "expected {expected:?} in:\n{log}");
 }
+
+/// The iceoryx2 version the tunnel is built with, from tunnel/Cargo.lock (not from the
+/// tunnel: the check must not take the version from what it checks).
+fn tunnel_iceoryx2_version() -> String {
+    let lock = String::from_utf8(read(&root().join("tunnel/Cargo.lock"))).unwrap();
+    let at = lock
+        .find("name = \"iceoryx2\"\nversion = \"")
+        .expect("iceoryx2 in tunnel/Cargo.lock");
+    let rest = &lock[at + "name = \"iceoryx2\"\nversion = \"".len()..];
+    rest[..rest.find('"').unwrap()].to_owned()
+}
+
+#[test]
+fn a_peer_with_another_iceoryx2_version_is_refused_across_the_tunnel_and_bridged_once_replaced() {
+    let _cores = real_time_alone();
+    let dir = Scratch::new("two-hosts-iceoryx2");
+    let out = dir.join("run");
+    let scenario = paper();
+    let ours = tunnel_iceoryx2_version();
+    let theirs = "0.9.0";
+    assert_ne!(ours, theirs);
+    two_hosts(&[
+        "iceoryx2-version",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--peer-iceoryx2",
+        theirs,
+    ]);
+    let text = |f: &str| String::from_utf8_lossy(&read(&out.join(f))).into_owned();
+    let (a, b) = (text("tunnel-a.log"), text("tunnel-b.log"));
+    // Each side names both versions.
+    let refusal = |peer: &str, this: &str| {
+        format!("runs iceoryx2 {peer}, this tunnel iceoryx2 {this}: refused, nothing is bridged")
+    };
+    assert!(a.contains(&refusal(theirs, &ours)), "host a:\n{a}");
+    assert!(b.contains(&refusal(&ours, theirs)), "host b:\n{b}");
+    // Nothing crossed while refused: host a's tunnel bridged nothing before the peer was
+    // replaced, and both ends of the refused run gave up on their peer.
+    let refused_at = a.find("refused, nothing is bridged").unwrap();
+    let opened_at = a
+        .find("opening the link")
+        .unwrap_or_else(|| panic!("host a never opened its link again:\n{a}"));
+    assert!(opened_at > refused_at, "host a:\n{a}");
+    assert!(
+        !a[..opened_at].contains("grasp-tunnel: bridging"),
+        "host a bridged while refusing:\n{a}"
+    );
+    // Host b's log holds its hooked run, then its run without the hook.
+    assert_eq!(
+        b.matches("grasp-tunnel: started").count(),
+        2,
+        "host b:\n{b}"
+    );
+    let hooked = &b[..b.rfind("grasp-tunnel: started").unwrap()];
+    assert!(
+        hooked.contains(&format!("posing as a tunnel built with iceoryx2 {theirs}")),
+        "host b:\n{b}"
+    );
+    assert!(
+        !hooked.contains("grasp-tunnel: bridging"),
+        "host b bridged while refusing:\n{b}"
+    );
+    for f in ["refused-rt-loop.log", "refused-plant.log"] {
+        let log = text(f);
+        assert!(log.contains("peer did not connect"), "{f}:\n{log}");
+    }
+    // After host b's tunnel came back with this iceoryx2: a real-time second crossed, host a's
+    // tunnel never restarted.
+    assert_eq!(
+        a.matches("grasp-tunnel: started").count(),
+        1,
+        "host a:\n{a}"
+    );
+    let p = plant_summary(&out.join("plant-summary.json"));
+    assert!(p.cycles >= 900, "{p:#?}");
+    assert!(p.latency_us.samples > 0, "{p:#?}");
+    let r = rt_report(&out.join("rt-report.json"));
+    assert_eq!(r.end, EndReason::EndOfRun, "{r:#?}");
+}

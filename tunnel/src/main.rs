@@ -15,14 +15,24 @@ use clap::Parser;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_elementary::package_version::PackageVersion;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_backend::AllowList;
 use iceoryx2_link_tunnel::Tunnel;
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+mod peers;
+
+use peers::{Hello, PeerCheck, Verdict, HELLO_ALL, ICEORYX2_VERSION_OVERRIDE_ENV};
 
 type ZenohTunnel = Link<ipc::Service, Tunnel<ZenohCarrier>>;
 
 const NAME: &str = "grasp-tunnel";
+
+/// How long a connected peer may stay without a hello before it is refused.
+const HELLO_GRACE: Duration = Duration::from_secs(1);
 
 /// Forwards iceoryx2 publish-subscribe and event services between this host and another over
 /// Zenoh.
@@ -32,8 +42,13 @@ const NAME: &str = "grasp-tunnel";
 /// --discover-ms); samples and notifications are moved whenever the peer sends data (Zenoh
 /// wakes the tunnel) and whenever one of the --listener event services of this host fires (for
 /// example the event a writer notifies after each sample). A service created after start is
-/// bridged at the next discovery. A peer that speaks another iceoryx2 version (another service
-/// layout) is refused by the link, not bridged.
+/// bridged at the next discovery.
+///
+/// Each tunnel says which iceoryx2 it was built with (a Zenoh liveliness token, before it
+/// offers anything). A peer built with another iceoryx2 version, or one that says nothing
+/// within 1 s of connecting (not a grasp-tunnel), is refused: the tunnel prints why, closes
+/// the link (nothing is bridged, nothing misread) and opens it again once that peer is gone.
+/// Test hook: GRASP_TUNNEL_ICEORYX2_VERSION_OVERRIDE=V makes this tunnel say, and expect, V.
 ///
 /// The iceoryx2 settings of the services the tunnel creates (mirrors of the peer's, and the
 /// --listener services when they do not exist yet) are those of iceoryx2's global config: the
@@ -92,6 +107,7 @@ enum Error {
     Wake(String),
     Listener(String, String),
     WaitSet(String),
+    Hello(String),
 }
 
 impl std::fmt::Display for Error {
@@ -105,6 +121,7 @@ impl std::fmt::Display for Error {
             Error::Wake(m) => write!(f, "cannot create the tunnel's wake-up listener: {m}"),
             Error::Listener(name, m) => write!(f, "--listener {name}: {m}"),
             Error::WaitSet(m) => write!(f, "wait set: {m}"),
+            Error::Hello(m) => write!(f, "hello: {m}"),
         }
     }
 }
@@ -155,20 +172,29 @@ fn iceoryx2_config(cli: &Cli) -> Result<Config, Error> {
     }
 }
 
-fn create_tunnel(cli: &Cli, config: &Config) -> Result<ZenohTunnel, Error> {
-    let node = NodeBuilder::new()
-        .name(&NodeName::new(NAME).map_err(|e| Error::Node(format!("{e:?}")))?)
-        .config(config)
-        .create::<ipc::Service>()
-        .map_err(|e| Error::Node(format!("{e:?}")))?;
-    let carrier =
-        ZenohCarrier::create(zenoh_config(cli)?).map_err(|e| Error::Carrier(format!("{e:?}")))?;
+/// The tunnel on `session` (a clone: the session outlives the link, which is closed while a
+/// peer is refused and opened again after).
+fn create_tunnel(
+    cli: &Cli,
+    config: &Config,
+    session: zenoh::Session,
+) -> Result<ZenohTunnel, Error> {
+    let node = node(config)?;
+    let carrier = ZenohCarrier::open(session).map_err(|e| Error::Carrier(format!("{e:?}")))?;
     let tunnel = Link::new(node, Tunnel::new(carrier, config));
     if cli.allow.is_empty() {
         return Ok(tunnel);
     }
     let allow = AllowList::new(&cli.allow);
     Ok(tunnel.with_filter(move |name: &ServiceName| allow.admits(name.as_str())))
+}
+
+fn node(config: &Config) -> Result<Node<ipc::Service>, Error> {
+    NodeBuilder::new()
+        .name(&NodeName::new(NAME).map_err(|e| Error::Node(format!("{e:?}")))?)
+        .config(config)
+        .create::<ipc::Service>()
+        .map_err(|e| Error::Node(format!("{e:?}")))
 }
 
 fn open_listeners(
@@ -209,6 +235,7 @@ struct Counts {
     discover_max_ns: u128,
     failed_propagations: u64,
     failed_discoveries: u64,
+    refusals: u64,
 }
 
 impl Counts {
@@ -216,60 +243,228 @@ impl Counts {
         let mean_us = |ns: u128, n: u64| ns as f64 / 1e3 / n.max(1) as f64;
         eprintln!(
             "{NAME}: stopped: {} wake-ups (propagation mean {:.1} us), {} discoveries (mean {:.0} \
-             us, max {:.0} us); failed: {} propagations, {} discoveries",
+             us, max {:.0} us); failed: {} propagations, {} discoveries; {} refusals of a peer",
             self.wakeups,
             mean_us(self.propagate_ns, self.wakeups),
             self.discoveries,
             mean_us(self.discover_ns, self.discoveries),
             self.discover_max_ns as f64 / 1e3,
             self.failed_propagations,
-            self.failed_discoveries
+            self.failed_discoveries,
+            self.refusals
         );
+    }
+}
+
+/// How a phase of the loop ended.
+#[derive(Debug, PartialEq, Eq)]
+enum Exit {
+    /// SIGINT or SIGTERM.
+    Stop,
+    /// The peers allow bridging: open the link.
+    Open,
+    /// A peer was refused: close the link.
+    Refused,
+}
+
+/// The peers' hellos as they arrive (a FIFO of liveliness samples filled by Zenoh's thread).
+type Hellos = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// Everything both phases read: the session, the peer check and the messages it gave.
+struct Peers {
+    session: zenoh::Session,
+    hellos: Hellos,
+    check: PeerCheck,
+    /// The last verdict, for printing only its changes.
+    last: Verdict,
+}
+
+impl Peers {
+    /// Reads the hellos that arrived (cheap: a channel's `try_recv`); with `list`, also the
+    /// connected peers (a lookup in Zenoh's runtime: done on the discovery timer only).
+    fn verdict(&mut self, list: bool, counts: &mut Counts) -> Verdict {
+        while let Ok(Some(sample)) = self.hellos.try_recv() {
+            let alive = sample.kind() == SampleKind::Put;
+            self.check.on_token(sample.key_expr().as_str(), alive);
+        }
+        let now = Instant::now();
+        if list {
+            let peers = self.session.info().peers_zid().wait();
+            self.check.connected(peers.map(|z| z.to_string()), now);
+        }
+        let verdict = self.check.verdict(now);
+        if verdict != self.last {
+            match (&verdict, &self.last) {
+                (Verdict::Refuse(r), _) => {
+                    counts.refusals += 1;
+                    eprintln!("{NAME}: {r}");
+                }
+                (_, Verdict::Refuse(_)) => {
+                    eprintln!("{NAME}: no refused peer is connected any more: opening the link");
+                }
+                _ => {}
+            }
+            self.last = verdict.clone();
+        }
+        verdict
+    }
+}
+
+/// The version this tunnel says and expects: iceoryx2's own, or the test hook's.
+fn our_hello() -> Result<Hello, Error> {
+    match std::env::var(ICEORYX2_VERSION_OVERRIDE_ENV) {
+        Err(std::env::VarError::NotPresent) => Hello::new(&PackageVersion::get().to_string())
+            .map_err(|e| Error::Hello(format!("iceoryx2's own version: {e}"))),
+        Err(std::env::VarError::NotUnicode(v)) => Err(Error::Hello(format!(
+            "{ICEORYX2_VERSION_OVERRIDE_ENV}={v:?}: not UTF-8"
+        ))),
+        Ok(v) => {
+            let hello = Hello::new(&v)
+                .map_err(|e| Error::Hello(format!("{ICEORYX2_VERSION_OVERRIDE_ENV}: {e}")))?;
+            eprintln!(
+                "{NAME}: test hook {ICEORYX2_VERSION_OVERRIDE_ENV}: posing as a tunnel built with \
+                 iceoryx2 {} (built with {})",
+                hello.iceoryx2,
+                PackageVersion::get()
+            );
+            Ok(hello)
+        }
     }
 }
 
 fn run(cli: &Cli) -> Result<(), Error> {
     let config = iceoryx2_config(cli)?;
-    let mut tunnel = create_tunnel(cli, &config)?;
-    let wake = tunnel
-        .listener()
-        .map_err(|e| Error::Wake(format!("{e:?}")))?;
-    let listeners = open_listeners(tunnel.node(), &cli.listener)?;
+    let ours = our_hello()?;
+    let session = zenoh::open(zenoh_config(cli)?)
+        .wait()
+        .map_err(|e| Error::Carrier(e.to_string()))?;
+    let own = session.zid().to_string();
+    // Said before anything is offered (the link is opened after): a peer reads this side's
+    // version before any of its services.
+    let _hello = session
+        .liveliness()
+        .declare_token(ours.key(&own))
+        .wait()
+        .map_err(|e| Error::Hello(format!("cannot declare this side's hello: {e}")))?;
+    let hellos = session
+        .liveliness()
+        .declare_subscriber(HELLO_ALL)
+        .history(true)
+        .wait()
+        .map_err(|e| Error::Hello(format!("cannot subscribe to the peers' hellos: {e}")))?;
+    let mut peers = Peers {
+        check: PeerCheck::new(ours.clone(), &own, HELLO_GRACE),
+        session,
+        hellos,
+        last: Verdict::Bridge,
+    };
+    let shell = node(&config)?;
+    let listeners = open_listeners(&shell, &cli.listener)?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(|e| Error::WaitSet(format!("{e:?}")))?;
-    let _wake_guard = waitset
-        .attach_notification(&wake)
-        .map_err(|e| Error::WaitSet(format!("attach the tunnel's listener: {e:?}")))?;
     let _guards = listeners
         .iter()
         .map(|l| waitset.attach_notification(l))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| Error::WaitSet(format!("attach a --listener: {e:?}")))?;
+    eprintln!(
+        "{NAME}: started: iceoryx2 {}, zenoh id {own}, listen {:?}, connect {:?}, allow {:?}, \
+         listeners {:?}, discovery every {} ms ({} ms while nothing is bridged)",
+        ours.iceoryx2,
+        cli.listen,
+        cli.connect,
+        cli.allow,
+        cli.listener,
+        cli.discover_ms,
+        cli.discover_fast_ms
+    );
+    let mut counts = Counts::default();
+    let fast = Duration::from_millis(cli.discover_fast_ms);
+    loop {
+        if closed(&waitset, &listeners, &mut peers, &mut counts, fast)? == Exit::Stop {
+            break;
+        }
+        if bridge(cli, &config, &waitset, &listeners, &mut peers, &mut counts)? == Exit::Stop {
+            break;
+        }
+    }
+    counts.report();
+    Ok(())
+}
 
+/// The link closed (a peer refused, or one connected and silent so far): reads the peers every
+/// `period` until they allow bridging.
+fn closed(
+    waitset: &WaitSet<ipc::Service>,
+    listeners: &[Listener<ipc::Service>],
+    peers: &mut Peers,
+    counts: &mut Counts,
+    period: Duration,
+) -> Result<Exit, Error> {
+    // The wait set needs an attachment even without --listener.
+    let _tick = waitset
+        .attach_interval(period)
+        .map_err(|e| Error::WaitSet(format!("attach the peer check's interval: {e:?}")))?;
+    loop {
+        if peers.verdict(true, counts) == Verdict::Bridge {
+            return Ok(Exit::Open);
+        }
+        let result = waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, period)
+            .map_err(|e| Error::WaitSet(format!("{e:?}")))?;
+        if result == WaitSetRunResult::TerminationRequest {
+            return Ok(Exit::Stop);
+        }
+        listeners.iter().for_each(drain);
+    }
+}
+
+/// The link open: moves samples on every wake-up and discovers on the timer, while the peers
+/// allow it (nothing is discovered or moved while a connected peer has not said hello yet).
+fn bridge(
+    cli: &Cli,
+    config: &Config,
+    waitset: &WaitSet<ipc::Service>,
+    listeners: &[Listener<ipc::Service>],
+    peers: &mut Peers,
+    counts: &mut Counts,
+) -> Result<Exit, Error> {
+    let mut tunnel = create_tunnel(cli, config, peers.session.clone())?;
+    let wake = tunnel
+        .listener()
+        .map_err(|e| Error::Wake(format!("{e:?}")))?;
+    let _wake_guard = waitset
+        .attach_notification(&wake)
+        .map_err(|e| Error::WaitSet(format!("attach the tunnel's listener: {e:?}")))?;
     let slow = Duration::from_millis(cli.discover_ms);
     let fast = Duration::from_millis(cli.discover_fast_ms);
-    let mut counts = Counts::default();
     let mut next_discovery = Instant::now();
     let mut bridged = false;
-    eprintln!(
-        "{NAME}: started: listen {:?}, connect {:?}, allow {:?}, listeners {:?}, discovery every \
-         {} ms ({} ms while nothing is bridged)",
-        cli.listen, cli.connect, cli.allow, cli.listener, cli.discover_ms, cli.discover_fast_ms
-    );
     loop {
-        let now = Instant::now();
-        if now >= next_discovery {
-            let t = Instant::now();
-            if let Err(e) = tunnel.discover() {
-                counts.failed_discoveries += 1;
-                eprintln!("{NAME}: discovery failed: {e}");
+        let due = Instant::now() >= next_discovery;
+        let verdict = peers.verdict(due, counts);
+        if let Verdict::Refuse(_) = verdict {
+            // Dropping the link removes its offers, channels and mirrors.
+            if bridged {
+                eprintln!("{NAME}: nothing bridged");
             }
-            let ns = t.elapsed().as_nanos();
-            counts.discoveries += 1;
-            counts.discover_ns += ns;
-            counts.discover_max_ns = counts.discover_max_ns.max(ns);
+            return Ok(Exit::Refused);
+        }
+        let allowed = verdict == Verdict::Bridge;
+        if due {
+            if allowed {
+                let t = Instant::now();
+                if let Err(e) = tunnel.discover() {
+                    counts.failed_discoveries += 1;
+                    eprintln!("{NAME}: discovery failed: {e}");
+                }
+                let ns = t.elapsed().as_nanos();
+                counts.discoveries += 1;
+                counts.discover_ns += ns;
+                counts.discover_max_ns = counts.discover_max_ns.max(ns);
+            }
             let now_bridged = !tunnel.bridges().empty();
             if now_bridged != bridged {
                 eprintln!(
@@ -282,14 +477,14 @@ fn run(cli: &Cli) -> Result<(), Error> {
                 );
                 bridged = now_bridged;
             }
-            next_discovery = Instant::now() + if bridged { slow } else { fast };
+            next_discovery = Instant::now() + if bridged && allowed { slow } else { fast };
         }
         let timeout = next_discovery.saturating_duration_since(Instant::now());
         let result = waitset
             .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
             .map_err(|e| Error::WaitSet(format!("{e:?}")))?;
         match result {
-            WaitSetRunResult::TerminationRequest => break,
+            WaitSetRunResult::TerminationRequest => return Ok(Exit::Stop),
             // Another signal, or SIGINT/SIGTERM seen by the next wait (it checks first).
             WaitSetRunResult::Interrupt
             | WaitSetRunResult::StopRequest
@@ -297,6 +492,9 @@ fn run(cli: &Cli) -> Result<(), Error> {
         }
         drain(&wake);
         listeners.iter().for_each(drain);
+        if !allowed {
+            continue;
+        }
         let t = Instant::now();
         // The link logs a failing bridge itself (once per failure); here it is only counted.
         if tunnel.propagate().is_err() {
@@ -305,8 +503,6 @@ fn run(cli: &Cli) -> Result<(), Error> {
         counts.wakeups += 1;
         counts.propagate_ns += t.elapsed().as_nanos();
     }
-    counts.report();
-    Ok(())
 }
 
 fn main() -> ExitCode {
