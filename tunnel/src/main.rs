@@ -358,17 +358,10 @@ fn run(cli: &Cli) -> Result<(), Error> {
         hellos,
         last: Verdict::Bridge,
     };
-    let shell = node(&config)?;
-    let listeners = open_listeners(&shell, &cli.listener)?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(|e| Error::WaitSet(format!("{e:?}")))?;
-    let _guards = listeners
-        .iter()
-        .map(|l| waitset.attach_notification(l))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| Error::WaitSet(format!("attach a --listener: {e:?}")))?;
     eprintln!(
         "{NAME}: started: iceoryx2 {}, zenoh id {own}, listen {:?}, connect {:?}, allow {:?}, \
          listeners {:?}, discovery every {} ms ({} ms while nothing is bridged)",
@@ -383,10 +376,10 @@ fn run(cli: &Cli) -> Result<(), Error> {
     let mut counts = Counts::default();
     let fast = Duration::from_millis(cli.discover_fast_ms);
     loop {
-        if closed(&waitset, &listeners, &mut peers, &mut counts, fast)? == Exit::Stop {
+        if closed(&waitset, &mut peers, &mut counts, fast)? == Exit::Stop {
             break;
         }
-        if bridge(cli, &config, &waitset, &listeners, &mut peers, &mut counts)? == Exit::Stop {
+        if bridge(cli, &config, &waitset, &mut peers, &mut counts)? == Exit::Stop {
             break;
         }
     }
@@ -394,11 +387,10 @@ fn run(cli: &Cli) -> Result<(), Error> {
     Ok(())
 }
 
-/// The link closed (a peer refused, or one connected and silent so far): reads the peers every
-/// `period` until they allow bridging.
+/// The link closed (a peer refused): reads the peers every `period` until they allow bridging.
+/// The --listener services are not listened to meanwhile (nothing would be moved).
 fn closed(
     waitset: &WaitSet<ipc::Service>,
-    listeners: &[Listener<ipc::Service>],
     peers: &mut Peers,
     counts: &mut Counts,
     period: Duration,
@@ -417,17 +409,17 @@ fn closed(
         if result == WaitSetRunResult::TerminationRequest {
             return Ok(Exit::Stop);
         }
-        listeners.iter().for_each(drain);
     }
 }
 
 /// The link open: moves samples on every wake-up and discovers on the timer, while the peers
 /// allow it (nothing is discovered or moved while a connected peer has not said hello yet).
+/// The --listener services are listened to by the link's own node: the services admit one node
+/// per process (grasp-ipc's tunnel topology), and the tunnel also mirrors them.
 fn bridge(
     cli: &Cli,
     config: &Config,
     waitset: &WaitSet<ipc::Service>,
-    listeners: &[Listener<ipc::Service>],
     peers: &mut Peers,
     counts: &mut Counts,
 ) -> Result<Exit, Error> {
@@ -435,9 +427,15 @@ fn bridge(
     let wake = tunnel
         .listener()
         .map_err(|e| Error::Wake(format!("{e:?}")))?;
+    let listeners = open_listeners(tunnel.node(), &cli.listener)?;
     let _wake_guard = waitset
         .attach_notification(&wake)
         .map_err(|e| Error::WaitSet(format!("attach the tunnel's listener: {e:?}")))?;
+    let _guards = listeners
+        .iter()
+        .map(|l| waitset.attach_notification(l))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Error::WaitSet(format!("attach a --listener: {e:?}")))?;
     let slow = Duration::from_millis(cli.discover_ms);
     let fast = Duration::from_millis(cli.discover_fast_ms);
     let mut next_discovery = Instant::now();
