@@ -236,6 +236,8 @@ struct Counts {
     failed_propagations: u64,
     failed_discoveries: u64,
     refusals: u64,
+    /// Time spent waiting for peers' hellos, ms.
+    wait_ms: f64,
 }
 
 impl Counts {
@@ -243,7 +245,8 @@ impl Counts {
         let mean_us = |ns: u128, n: u64| ns as f64 / 1e3 / n.max(1) as f64;
         eprintln!(
             "{NAME}: stopped: {} wake-ups (propagation mean {:.1} us), {} discoveries (mean {:.0} \
-             us, max {:.0} us); failed: {} propagations, {} discoveries; {} refusals of a peer",
+             us, max {:.0} us); failed: {} propagations, {} discoveries; {} refusals of a peer; \
+             {:.1} ms waiting for hellos",
             self.wakeups,
             mean_us(self.propagate_ns, self.wakeups),
             self.discoveries,
@@ -251,7 +254,8 @@ impl Counts {
             self.discover_max_ns as f64 / 1e3,
             self.failed_propagations,
             self.failed_discoveries,
-            self.refusals
+            self.refusals,
+            self.wait_ms
         );
     }
 }
@@ -277,6 +281,8 @@ struct Peers {
     check: PeerCheck,
     /// The last verdict, for printing only its changes.
     last: Verdict,
+    /// When the last wait for a hello began.
+    waiting_since: Option<Instant>,
 }
 
 impl Peers {
@@ -299,10 +305,24 @@ impl Peers {
                     counts.refusals += 1;
                     eprintln!("{NAME}: {r}");
                 }
-                (_, Verdict::Refuse(_)) => {
+                (Verdict::Wait { peer }, _) => {
+                    self.waiting_since = Some(now);
+                    eprintln!(
+                        "{NAME}: peer {peer} connected, no hello from it yet: nothing is \
+                         discovered or moved until it says which iceoryx2 it runs"
+                    );
+                }
+                (Verdict::Bridge, Verdict::Refuse(_)) => {
                     eprintln!("{NAME}: no refused peer is connected any more: opening the link");
                 }
-                _ => {}
+                (Verdict::Bridge, Verdict::Wait { peer }) => {
+                    let ms = self
+                        .waiting_since
+                        .map_or(0.0, |t| now.duration_since(t).as_secs_f64() * 1e3);
+                    counts.wait_ms += ms;
+                    eprintln!("{NAME}: peer {peer} said hello after {ms:.1} ms");
+                }
+                (Verdict::Bridge, Verdict::Bridge) => {}
             }
             self.last = verdict.clone();
         }
@@ -357,6 +377,7 @@ fn run(cli: &Cli) -> Result<(), Error> {
         session,
         hellos,
         last: Verdict::Bridge,
+        waiting_since: None,
     };
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)

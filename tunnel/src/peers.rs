@@ -13,7 +13,7 @@
 //!
 //! No I/O here: the shell (`main.rs`) feeds the tokens and the peer list in, with the clock.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::time::{Duration, Instant};
 
@@ -161,9 +161,12 @@ impl fmt::Display for Refusal {
 pub enum Verdict {
     /// Every peer runs this side's iceoryx2 (or there is none): bridge.
     Bridge,
-    /// A peer is connected that has not said hello yet (within the grace time): keep what is
-    /// bridged, but discover nothing new and do not open the link.
-    Wait,
+    /// A peer is connected that has not said hello yet (within the grace time): discover and
+    /// move nothing until it has.
+    Wait {
+        /// The first such peer (by id).
+        peer: String,
+    },
     /// Close the link.
     Refuse(Refusal),
 }
@@ -175,8 +178,12 @@ pub struct PeerCheck {
     own: String,
     grace: Duration,
     said: BTreeMap<String, Said>,
-    /// Connected peers and when each was first seen connected.
-    connected: BTreeMap<String, Instant>,
+    /// Peers that have said something at some time: once its token is gone, such a peer is
+    /// leaving (Zenoh may list a dead session as connected a little longer), not
+    /// silent. A restarted tunnel is a new Zenoh id.
+    heard: BTreeSet<String>,
+    /// Connected peers that have never said anything, and since when they are seen so.
+    silent: BTreeMap<String, Instant>,
 }
 
 impl PeerCheck {
@@ -188,7 +195,8 @@ impl PeerCheck {
             own: own.to_owned(),
             grace,
             said: BTreeMap::new(),
-            connected: BTreeMap::new(),
+            heard: BTreeSet::new(),
+            silent: BTreeMap::new(),
         }
     }
 
@@ -202,6 +210,8 @@ impl PeerCheck {
             return;
         }
         if alive {
+            self.heard.insert(zid.clone());
+            self.silent.remove(&zid);
             self.said.insert(zid, said);
         } else if self.said.get(&zid) == Some(&said) {
             self.said.remove(&zid);
@@ -212,18 +222,18 @@ impl PeerCheck {
     pub fn connected<I: IntoIterator<Item = String>>(&mut self, peers: I, now: Instant) {
         let mut next = BTreeMap::new();
         for zid in peers {
-            if zid == self.own {
+            if zid == self.own || self.said.contains_key(&zid) || self.heard.contains(&zid) {
                 continue;
             }
-            let since = self.connected.get(&zid).copied().unwrap_or(now);
+            let since = self.silent.get(&zid).copied().unwrap_or(now);
             next.insert(zid, since);
         }
-        self.connected = next;
+        self.silent = next;
     }
 
     /// What to do at `now`: refuse on the first peer (by id) that said something else than
-    /// this side or stayed silent past the grace time; wait while a connected peer is silent
-    /// within it; bridge otherwise.
+    /// this side, or that has been connected without ever saying anything for longer than the
+    /// grace time; wait while such a peer is within it; bridge otherwise.
     pub fn verdict(&self, now: Instant) -> Verdict {
         for (peer, said) in &self.said {
             match said {
@@ -243,11 +253,8 @@ impl PeerCheck {
                 }
             }
         }
-        let mut wait = false;
-        for (peer, since) in &self.connected {
-            if self.said.contains_key(peer) {
-                continue;
-            }
+        let mut wait = None;
+        for (peer, since) in &self.silent {
             let waited = now.saturating_duration_since(*since);
             if waited > self.grace {
                 return Verdict::Refuse(Refusal::Silent {
@@ -255,12 +262,11 @@ impl PeerCheck {
                     waited,
                 });
             }
-            wait = true;
+            wait.get_or_insert_with(|| peer.clone());
         }
-        if wait {
-            Verdict::Wait
-        } else {
-            Verdict::Bridge
+        match wait {
+            Some(peer) => Verdict::Wait { peer },
+            None => Verdict::Bridge,
         }
     }
 }
@@ -400,11 +406,14 @@ mod tests {
     fn a_silent_peer_is_waited_for_then_refused_then_bridged_once_it_says_hello() {
         let t0 = Instant::now();
         let mut c = check();
+        let wait = Verdict::Wait {
+            peer: PEER.to_owned(),
+        };
         c.connected([PEER.to_owned()], t0);
-        assert_eq!(c.verdict(t0), Verdict::Wait);
+        assert_eq!(c.verdict(t0), wait);
         // Seen again later: the first sighting counts.
         c.connected([PEER.to_owned()], t0 + GRACE / 2);
-        assert_eq!(c.verdict(t0 + GRACE), Verdict::Wait);
+        assert_eq!(c.verdict(t0 + GRACE), wait);
         let late = t0 + GRACE + Duration::from_millis(1);
         assert_eq!(
             c.verdict(late),
@@ -425,7 +434,47 @@ mod tests {
         c.connected([], t0 + GRACE);
         assert_eq!(c.verdict(t0 + GRACE), Verdict::Bridge);
         c.connected([PEER.to_owned()], t0 + 2 * GRACE);
-        assert_eq!(c.verdict(t0 + 2 * GRACE), Verdict::Wait);
+        assert_eq!(
+            c.verdict(t0 + 2 * GRACE),
+            Verdict::Wait {
+                peer: PEER.to_owned()
+            }
+        );
+    }
+
+    #[test]
+    fn a_peer_that_said_hello_and_left_is_not_waited_for_while_zenoh_still_lists_it() {
+        let t0 = Instant::now();
+        let mut c = check();
+        let key = hello("0.10.0").key(PEER);
+        c.on_token(&key, true);
+        c.connected([PEER.to_owned()], t0);
+        // Killed: its token is withdrawn before Zenoh drops it from the connected peers.
+        c.on_token(&key, false);
+        c.connected([PEER.to_owned()], t0 + GRACE);
+        assert_eq!(c.verdict(t0 + 3 * GRACE), Verdict::Bridge);
+        // The same for a refused peer that left.
+        let other = hello("0.9.0").key("cc03");
+        c.on_token(&other, true);
+        assert!(matches!(c.verdict(t0), Verdict::Refuse(_)));
+        c.on_token(&other, false);
+        c.connected(["cc03".to_owned()], t0 + GRACE);
+        assert_eq!(c.verdict(t0 + 3 * GRACE), Verdict::Bridge);
+    }
+
+    #[test]
+    fn silence_counts_from_when_the_peer_is_first_seen_silent() {
+        let t0 = Instant::now();
+        let mut c = check();
+        c.connected([], t0);
+        let later = t0 + 5 * GRACE;
+        c.connected([PEER.to_owned()], later);
+        assert_eq!(
+            c.verdict(later + GRACE / 2),
+            Verdict::Wait {
+                peer: PEER.to_owned()
+            }
+        );
     }
 
     #[test]
