@@ -166,6 +166,12 @@ fn fault_run(kind: &str) {
     assert!(r.watchdog.stale_transitions >= 1, "{r:#?}");
     assert!(r.watchdog.recoveries >= 1, "{r:#?}");
     assert!(r.watchdog.heartbeats >= 1, "{r:#?}");
+    // The tunnels never took the fault for a peer to refuse (a killed peer is leaving, not
+    // silent).
+    for log in ["tunnel-a.log", "tunnel-b.log"] {
+        let text = String::from_utf8_lossy(&read(&out.join(log))).into_owned();
+        assert!(!text.contains("refused"), "{log}:\n{text}");
+    }
     // Back on target after the outage.
     let last = rows.row(rows.len() - 1);
     assert!((last.x_m - 0.3345).abs() < 2e-3, "{last:?}");
