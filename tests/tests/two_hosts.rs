@@ -119,6 +119,36 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
     );
 }
 
+#[test]
+fn the_mujoco_plant_across_the_tunnel_is_byte_identical_to_one_host_in_lockstep() {
+    let _cores = real_time_alone();
+    let dir = Scratch::new("two-hosts-mujoco");
+    let out = dir.join("paper");
+    let scenario = paper();
+    two_hosts(&[
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--plant",
+        "mujoco",
+    ]);
+    let s: Summary = grasp_records::read_json(&out.join("lockstep/summary.json")).unwrap();
+    assert_eq!(s.plant, grasp_records::PlantKind::Mujoco, "{s:#?}");
+    assert_eq!(s.optimized.cycles, 3000, "{s:#?}");
+    for run in ["optimized", "unoptimized"] {
+        let two = read(&out.join("lockstep").join(run).join("trajectory.csv"));
+        let one = read(
+            &out.join("one-host/lockstep")
+                .join(run)
+                .join("trajectory.csv"),
+        );
+        assert!(two.len() > 1000, "{run}: {} bytes", two.len());
+        assert!(two == one, "{run}: the two-host MuJoCo trajectory differs");
+    }
+    let p = plant_summary(&out.join("realtime/optimized/plant-summary.json"));
+    assert_eq!(p.cycles, 3000);
+}
+
 /// The control rate of the fault runs: the paper scenario at 250 Hz, not 1 kHz. At 1 kHz the
 /// tunnel's discoveries (milliseconds each) make some commands late without any fault, and on
 /// this shared 2-core VM under load most of them (see the README, Two hosts): a run whose

@@ -320,7 +320,7 @@ impl Peers {
                         .waiting_since
                         .map_or(0.0, |t| now.duration_since(t).as_secs_f64() * 1e3);
                     counts.wait_ms += ms;
-                    eprintln!("{NAME}: peer {peer} said hello after {ms:.1} ms");
+                    eprintln!("{NAME}: waited {ms:.1} ms for peer {peer} (it said hello or left)");
                 }
                 (Verdict::Bridge, Verdict::Bridge) => {}
             }
