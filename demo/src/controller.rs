@@ -122,7 +122,8 @@ pub struct Spec<'a> {
     pub lqr_alone: bool,
     /// Pin to CPU 1.
     pub pin: bool,
-    /// A command line (split at spaces) that starts rt-loop (see grasp-demo --controller-wrap).
+    /// A command line (split at spaces) that starts rt-loop or grasp-bridge (see grasp-demo
+    /// --controller-wrap).
     pub wrap: Option<&'a str>,
 }
 
@@ -186,7 +187,7 @@ pub fn start(
             while !sock.exists() && t0.elapsed() < Duration::from_secs(10) {
                 std::thread::sleep(Duration::from_millis(10));
             }
-            let mut b = Command::new(s.bin.join("grasp-bridge"));
+            let mut b = wrapped(s.wrap, &s.bin.join("grasp-bridge"));
             b.arg(s.scenario)
                 .args(["--run-id", s.run_id, "--wait", s.wait, "--mode", s.mode])
                 .arg("--serial")

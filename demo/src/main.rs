@@ -58,8 +58,10 @@ struct Args {
     /// grasp-bridge (builds the firmware for the scenario's gain table first).
     #[arg(long, value_enum, default_value_t = ControllerKind::Host)]
     controller: ControllerKind,
-    /// A command line (split at spaces) that starts rt-loop, e.g. in another network and mount
-    /// namespace: `nsenter -t PID -m -n --` (scripts/two-hosts). Host controller only.
+    /// A command line (split at spaces) that starts the controller's iceoryx2 end, rt-loop or
+    /// grasp-bridge, e.g. in another network and mount namespace: `nsenter -t PID -m -n --`
+    /// (scripts/two-hosts). QEMU is not wrapped: the bridge reaches it by a Unix socket in the
+    /// run's folder.
     #[arg(long, value_name = "CMD")]
     controller_wrap: Option<String>,
     /// A command line (split at spaces) that starts the plant, as --controller-wrap.
@@ -398,10 +400,6 @@ fn main() -> ExitCode {
             }
         },
     };
-    if a.controller_wrap.is_some() && a.controller != ControllerKind::Host {
-        eprintln!("grasp-demo: error: --controller-wrap starts rt-loop only (--controller host)");
-        return ExitCode::from(2);
-    }
     let images = match a.controller {
         ControllerKind::Host => Ok(None),
         ControllerKind::McuQemu => make_gains(&a, &bin)

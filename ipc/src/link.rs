@@ -44,7 +44,9 @@
 //!   not every spin, so that a spin is one look at the subscriber and a sample is seen sooner.
 //! * [`WaitMode::Event`]: the reader blocks in `Listener::timed_wait` with the time left. The
 //!   event services also emit an event when the peer's notifier is dropped or found dead, so a
-//!   reader blocked in `recv_timeout` wakes up when the peer exits.
+//!   reader blocked in `recv_timeout` wakes up when the peer exits. Under
+//!   [`Topology::Tunnel`] a single wait lasts at most [`TUNNEL_WAIT_SLICE`]: across the tunnel
+//!   a notification may arrive before its sample.
 //!
 //! The writer notifies the event after every send, and every link always creates its
 //! notifier, so a `BusyPoll` writer still wakes an `Event` reader: the two sides may use
@@ -560,6 +562,14 @@ struct Endpoint<Tx: Message, Rx: Message> {
 /// end-of-run sample) before it sees the process gone and closes its bridges.
 pub const TUNNEL_LINGER: Duration = Duration::from_millis(1000);
 
+/// The longest single wait on the listener under [`Topology::Tunnel`]. The tunnel moves a
+/// service's samples and its event's notifications over two bridges, one after the other, so on
+/// the receiving host a notification may come before the sample it announces: the reader wakes,
+/// finds nothing, and would then sleep to its deadline on a notification already used (in
+/// lock-step a plant's 100 ms slice, seen as round trips of 50-100 ms). Under the tunnel
+/// topology it looks again after at most this long.
+pub const TUNNEL_WAIT_SLICE: Duration = Duration::from_micros(500);
+
 impl<Tx: Message, Rx: Message> Drop for Endpoint<Tx, Rx> {
     fn drop(&mut self) {
         if self.topology == Topology::Tunnel {
@@ -767,6 +777,9 @@ impl<Tx: Message, Rx: Message> Endpoint<Tx, Rx> {
             let mut slice = Duration::from_nanos(deadline_ns - now);
             if !self.peer_seen {
                 slice = slice.min(PEER_POLL_SLICE);
+            }
+            if self.topology == Topology::Tunnel {
+                slice = slice.min(TUNNEL_WAIT_SLICE);
             }
             if let Some(listener) = &self.listener {
                 // Sample, peer-left and peer-dead events all just wake us up; the loop then

@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use grasp_ipc::link::{
     EVENT_ID_MAX, MAX_NODES, MAX_READERS, MAX_RUN_ID_LEN, MAX_WRITERS, PEER_DEAD_EVENT,
     PEER_LEFT_EVENT, SAMPLE_EVENT, SUBSCRIBER_MAX_BORROWED_SAMPLES, TOPOLOGY_ENV, TUNNEL_LINGER,
-    TUNNEL_MAX_NODES, TUNNEL_MAX_READERS, TUNNEL_MAX_WRITERS,
+    TUNNEL_MAX_NODES, TUNNEL_MAX_READERS, TUNNEL_MAX_WRITERS, TUNNEL_WAIT_SLICE,
 };
 use grasp_ipc::messages::{COMMAND_TYPE_NAME, SENSOR_TYPE_NAME};
 use grasp_ipc::{
@@ -309,6 +309,7 @@ fn constants() -> Value {
         "tunnel_max_readers": TUNNEL_MAX_READERS,
         "tunnel_max_nodes": TUNNEL_MAX_NODES,
         "tunnel_linger_ms": TUNNEL_LINGER.as_millis() as u64,
+        "tunnel_wait_slice_us": TUNNEL_WAIT_SLICE.as_micros() as u64,
     })
 }
 

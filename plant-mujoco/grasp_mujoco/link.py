@@ -342,6 +342,9 @@ class PlantLink:
             slice_s = timeout_s - elapsed
             if not self.peer_seen:
                 slice_s = min(slice_s, _PEER_POLL_SLICE_S)
+            cap = self.topology.wait_slice_s
+            if cap is not None:
+                slice_s = min(slice_s, cap)
             try:
                 self.listener.timed_wait(iox2.Duration.from_secs_f64(slice_s))
             except iox2.ListenerWaitError as e:

@@ -68,7 +68,7 @@ MAX_RUN_ID_LEN = 64
 TOPOLOGY_ENV = "GRASP_IPC_TOPOLOGY"
 """Selects the :class:`Topology` when a link opens: unset or ``one-host``, or ``tunnel``."""
 # The port limits of the tunnel topology, as ipc/src/link.rs has them (TUNNEL_MAX_WRITERS,
-# TUNNEL_MAX_READERS, TUNNEL_MAX_NODES, TUNNEL_LINGER); checked against the constants of
+# TUNNEL_MAX_READERS, TUNNEL_MAX_NODES, TUNNEL_LINGER, TUNNEL_WAIT_SLICE); checked against the constants of
 # protocol-layout.json (check_layout, at start-up and in the tests).
 TUNNEL_MAX_WRITERS = 2
 TUNNEL_MAX_READERS = 2
@@ -76,6 +76,9 @@ TUNNEL_MAX_NODES = 2
 TUNNEL_LINGER_S = 1.0
 """How long a link under the tunnel topology keeps its ports when closed, so the tunnel forwards
 what is still on the services (the end-of-run sample)."""
+TUNNEL_WAIT_SLICE_S = 0.0005
+"""The longest single wait on the listener under the tunnel topology: across the tunnel a
+notification may arrive before the sample it announces (TUNNEL_WAIT_SLICE)."""
 
 
 class Topology(enum.Enum):
@@ -108,6 +111,11 @@ class Topology(enum.Enum):
     def linger_s(self) -> float:
         """How long a closing link keeps its ports."""
         return TUNNEL_LINGER_S if self is Topology.TUNNEL else 0.0
+
+    @property
+    def wait_slice_s(self) -> float | None:
+        """The longest single wait on the listener, if any."""
+        return TUNNEL_WAIT_SLICE_S if self is Topology.TUNNEL else None
 
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -432,6 +440,7 @@ def check_layout(layout: dict[str, Any]) -> list[str]:
         "tunnel_max_readers": TUNNEL_MAX_READERS,
         "tunnel_max_nodes": TUNNEL_MAX_NODES,
         "tunnel_linger_ms": round(TUNNEL_LINGER_S * 1000),
+        "tunnel_wait_slice_us": round(TUNNEL_WAIT_SLICE_S * 1e6),
     }
     expect("constants", constants, layout["constants"])
     expect("types", sorted(_STRUCTS), sorted(layout["types"]))

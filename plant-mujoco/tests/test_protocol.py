@@ -100,6 +100,7 @@ def test_the_tunnel_limits_and_finger_range_are_the_layouts() -> None:
         p.Topology.TUNNEL.limits()
     )
     assert c["tunnel_linger_ms"] == p.TUNNEL_LINGER_S * 1000
+    assert c["tunnel_wait_slice_us"] == round(p.TUNNEL_WAIT_SLICE_S * 1e6)
     assert c["topology_env"] == p.TOPOLOGY_ENV
     assert (c["min_fingers"], c["max_fingers"]) == (p.MIN_FINGERS, p.MAX_FINGERS)
     layout = copy.deepcopy(p.load_layout())
