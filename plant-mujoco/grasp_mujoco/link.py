@@ -330,6 +330,11 @@ class PlantLink:
                     return self._drain_or_gone()
                 if time.monotonic() - start >= timeout_s:
                     return None
+        # Across the tunnel a notification may come before its sample (grasp-ipc's
+        # TUNNEL_WAIT_SLICE). A woken reader that finds nothing then sleeps in steps of that
+        # slice instead of waiting on the listener again: the binding's timed_wait overshoots
+        # short timeouts by milliseconds (measured here: 8 ms for 0.5 ms).
+        poll_s = None
         while True:
             c = self.try_recv()
             if c is not None:
@@ -342,11 +347,13 @@ class PlantLink:
             slice_s = timeout_s - elapsed
             if not self.peer_seen:
                 slice_s = min(slice_s, _PEER_POLL_SLICE_S)
-            cap = self.topology.wait_slice_s
-            if cap is not None:
-                slice_s = min(slice_s, cap)
+            if poll_s is not None:
+                time.sleep(min(slice_s, poll_s))
+                continue
             try:
-                self.listener.timed_wait(iox2.Duration.from_secs_f64(slice_s))
+                woke = self.listener.timed_wait(iox2.Duration.from_secs_f64(slice_s))
+                if woke:
+                    poll_s = self.topology.wait_slice_s
             except iox2.ListenerWaitError as e:
                 if "InterruptSignal" in repr(e):
                     # A signal cut the wait short: hand control back, so the caller can look at

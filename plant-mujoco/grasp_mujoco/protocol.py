@@ -67,9 +67,10 @@ MAX_RUN_ID_LEN = 64
 
 TOPOLOGY_ENV = "GRASP_IPC_TOPOLOGY"
 """Selects the :class:`Topology` when a link opens: unset or ``one-host``, or ``tunnel``."""
-# The port limits of the tunnel topology, as ipc/src/link.rs has them (TUNNEL_MAX_WRITERS,
-# TUNNEL_MAX_READERS, TUNNEL_MAX_NODES, TUNNEL_LINGER, TUNNEL_WAIT_SLICE); checked against the constants of
-# protocol-layout.json (check_layout, at start-up and in the tests).
+# The port limits and timing of the tunnel topology, as ipc/src/link.rs has them
+# (TUNNEL_MAX_WRITERS, TUNNEL_MAX_READERS, TUNNEL_MAX_NODES, TUNNEL_LINGER, TUNNEL_WAIT_SLICE);
+# checked against the constants of protocol-layout.json (check_layout, at start-up and in the
+# tests).
 TUNNEL_MAX_WRITERS = 2
 TUNNEL_MAX_READERS = 2
 TUNNEL_MAX_NODES = 2
@@ -77,8 +78,9 @@ TUNNEL_LINGER_S = 1.0
 """How long a link under the tunnel topology keeps its ports when closed, so the tunnel forwards
 what is still on the services (the end-of-run sample)."""
 TUNNEL_WAIT_SLICE_S = 0.0005
-"""The longest single wait on the listener under the tunnel topology: across the tunnel a
-notification may arrive before the sample it announces (TUNNEL_WAIT_SLICE)."""
+"""Under the tunnel topology, how long a reader that woke and found nothing waits before it looks
+again: across the tunnel a notification may arrive before the sample it announces
+(TUNNEL_WAIT_SLICE)."""
 
 
 class Topology(enum.Enum):
@@ -114,7 +116,8 @@ class Topology(enum.Enum):
 
     @property
     def wait_slice_s(self) -> float | None:
-        """The longest single wait on the listener, if any."""
+        """How long a woken reader that found nothing waits before it looks again, if it does
+        not wait on the listener again (the tunnel topology)."""
         return TUNNEL_WAIT_SLICE_S if self is Topology.TUNNEL else None
 
 

@@ -149,6 +149,50 @@ fn the_mujoco_plant_across_the_tunnel_is_byte_identical_to_one_host_in_lockstep(
     assert_eq!(p.cycles, 3000);
 }
 
+#[test]
+fn the_pil_firmware_and_bridge_across_the_tunnel_are_byte_identical_to_one_host_in_lockstep() {
+    let _cores = real_time_alone();
+    let dir = Scratch::new("two-hosts-pil");
+    // The paper scenario cut to 0.3 s: under QEMU a lock-step period takes 3-7 ms.
+    let text = String::from_utf8(read(&paper())).unwrap();
+    assert!(text.contains("\nduration_s = 3.0\n"));
+    let scenario = dir.join("paper-0.3s.toml");
+    std::fs::write(
+        &scenario,
+        text.replace("\nduration_s = 3.0\n", "\nduration_s = 0.3\n"),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    two_hosts(&[
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--controller",
+        "mcu",
+    ]);
+    for run in ["optimized", "unoptimized"] {
+        let two = read(&out.join("lockstep").join(run).join("trajectory.csv"));
+        let one = read(
+            &out.join("one-host/lockstep")
+                .join(run)
+                .join("trajectory.csv"),
+        );
+        assert!(two.len() > 1000, "{run}: {} bytes", two.len());
+        assert!(two == one, "{run}: the two-host PIL trajectory differs");
+        // The firmware answered every period (no hold, no timeout) on both hosts' runs.
+        let p = plant_summary(&out.join("lockstep").join(run).join("plant-summary.json"));
+        assert_eq!(p.cycles, 300, "{p:#?}");
+        assert_eq!(p.command_timeouts, 0, "{p:#?}");
+    }
+    let figures: serde_json::Value =
+        serde_json::from_slice(&read(&out.join("two-hosts.json"))).unwrap();
+    assert_eq!(figures["realtime_skipped"], serde_json::Value::Bool(true));
+    eprintln!(
+        "PIL across the tunnel, lock-step round trip: {}",
+        figures["lockstep_round_trip"]
+    );
+}
+
 /// The control rate of the fault runs: the paper scenario at 250 Hz, not 1 kHz. At 1 kHz the
 /// tunnel's discoveries (milliseconds each) make some commands late without any fault, and on
 /// this shared 2-core VM under load most of them (see the README, Two hosts): a run whose
