@@ -1,5 +1,5 @@
 """The ctypes mirror of the wire format (protocol v2) against the layout the Rust test generates
-and against the agreed spec (shared/prompts/protocol-v2.md, PROTOCOL.md)."""
+and against the published spec (PROTOCOL.md)."""
 
 from __future__ import annotations
 
