@@ -55,15 +55,10 @@ fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-#[test]
-fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() {
-    let _cores = real_time_alone();
-    let dir = Scratch::new("two-hosts");
-    let out = dir.join("paper");
-    let scenario = paper();
-    two_hosts(&[scenario.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    // Lock-step: byte for byte the one-host trajectory, both runs (compared here again, not
-    // only by the script).
+/// The lock-step trajectories of both runs (with and without contact optimization) across the
+/// tunnel are byte for byte those of the one-host runs in the same `out` (compared here again,
+/// not only by the script).
+fn assert_lockstep_identical_to_one_host(out: &Path, what: &str) {
     for run in ["optimized", "unoptimized"] {
         let two = read(&out.join("lockstep").join(run).join("trajectory.csv"));
         let one = read(
@@ -71,9 +66,19 @@ fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() 
                 .join(run)
                 .join("trajectory.csv"),
         );
-        assert!(two.len() > 1000, "{run}: {} bytes", two.len());
-        assert!(two == one, "{run}: the two-host trajectory differs");
+        assert!(two.len() > 1000, "{what}, {run}: {} bytes", two.len());
+        assert!(two == one, "{run}: the two-host {what} trajectory differs");
     }
+}
+
+#[test]
+fn two_hosts_lockstep_is_byte_identical_to_one_host_and_real_time_is_measured() {
+    let _cores = real_time_alone();
+    let dir = Scratch::new("two-hosts");
+    let out = dir.join("paper");
+    let scenario = paper();
+    two_hosts(&[scenario.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_lockstep_identical_to_one_host(&out, "plant-sim");
     {
         let mode = "lockstep";
         let s: Summary = grasp_records::read_json(&out.join(mode).join("summary.json")).unwrap();
@@ -135,16 +140,7 @@ fn the_mujoco_plant_across_the_tunnel_is_byte_identical_to_one_host_in_lockstep(
     let s: Summary = grasp_records::read_json(&out.join("lockstep/summary.json")).unwrap();
     assert_eq!(s.plant, grasp_records::PlantKind::Mujoco, "{s:#?}");
     assert_eq!(s.optimized.cycles, 3000, "{s:#?}");
-    for run in ["optimized", "unoptimized"] {
-        let two = read(&out.join("lockstep").join(run).join("trajectory.csv"));
-        let one = read(
-            &out.join("one-host/lockstep")
-                .join(run)
-                .join("trajectory.csv"),
-        );
-        assert!(two.len() > 1000, "{run}: {} bytes", two.len());
-        assert!(two == one, "{run}: the two-host MuJoCo trajectory differs");
-    }
+    assert_lockstep_identical_to_one_host(&out, "MuJoCo");
     let p = plant_summary(&out.join("realtime/optimized/plant-summary.json"));
     assert_eq!(p.cycles, 3000);
 }
@@ -170,15 +166,8 @@ fn the_pil_firmware_and_bridge_across_the_tunnel_are_byte_identical_to_one_host_
         "--controller",
         "mcu",
     ]);
+    assert_lockstep_identical_to_one_host(&out, "PIL");
     for run in ["optimized", "unoptimized"] {
-        let two = read(&out.join("lockstep").join(run).join("trajectory.csv"));
-        let one = read(
-            &out.join("one-host/lockstep")
-                .join(run)
-                .join("trajectory.csv"),
-        );
-        assert!(two.len() > 1000, "{run}: {} bytes", two.len());
-        assert!(two == one, "{run}: the two-host PIL trajectory differs");
         // The firmware answered every period (no hold, no timeout) on both hosts' runs.
         let p = plant_summary(&out.join("lockstep").join(run).join("plant-summary.json"));
         assert_eq!(p.cycles, 300, "{p:#?}");

@@ -179,7 +179,11 @@ fn create_tunnel(
     config: &Config,
     session: zenoh::Session,
 ) -> Result<ZenohTunnel, Error> {
-    let node = node(config)?;
+    let node = NodeBuilder::new()
+        .name(&NodeName::new(NAME).map_err(|e| Error::Node(format!("{e:?}")))?)
+        .config(config)
+        .create::<ipc::Service>()
+        .map_err(|e| Error::Node(format!("{e:?}")))?;
     let carrier = ZenohCarrier::open(session).map_err(|e| Error::Carrier(format!("{e:?}")))?;
     let tunnel = Link::new(node, Tunnel::new(carrier, config));
     if cli.allow.is_empty() {
@@ -187,14 +191,6 @@ fn create_tunnel(
     }
     let allow = AllowList::new(&cli.allow);
     Ok(tunnel.with_filter(move |name: &ServiceName| allow.admits(name.as_str())))
-}
-
-fn node(config: &Config) -> Result<Node<ipc::Service>, Error> {
-    NodeBuilder::new()
-        .name(&NodeName::new(NAME).map_err(|e| Error::Node(format!("{e:?}")))?)
-        .config(config)
-        .create::<ipc::Service>()
-        .map_err(|e| Error::Node(format!("{e:?}")))
 }
 
 fn open_listeners(

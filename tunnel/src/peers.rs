@@ -288,6 +288,12 @@ mod tests {
         PeerCheck::new(hello("0.10.0"), OWN, GRACE)
     }
 
+    fn waiting_for(peer: &str) -> Verdict {
+        Verdict::Wait {
+            peer: peer.to_owned(),
+        }
+    }
+
     #[test]
     fn a_hello_key_round_trips() {
         let h = hello("0.10.0");
@@ -406,9 +412,7 @@ mod tests {
     fn a_silent_peer_is_waited_for_then_refused_then_bridged_once_it_says_hello() {
         let t0 = Instant::now();
         let mut c = check();
-        let wait = Verdict::Wait {
-            peer: PEER.to_owned(),
-        };
+        let wait = waiting_for(PEER);
         c.connected([PEER.to_owned()], t0);
         assert_eq!(c.verdict(t0), wait);
         // Seen again later: the first sighting counts.
@@ -434,12 +438,7 @@ mod tests {
         c.connected([], t0 + GRACE);
         assert_eq!(c.verdict(t0 + GRACE), Verdict::Bridge);
         c.connected([PEER.to_owned()], t0 + 2 * GRACE);
-        assert_eq!(
-            c.verdict(t0 + 2 * GRACE),
-            Verdict::Wait {
-                peer: PEER.to_owned()
-            }
-        );
+        assert_eq!(c.verdict(t0 + 2 * GRACE), waiting_for(PEER));
     }
 
     #[test]
@@ -469,12 +468,7 @@ mod tests {
         c.connected([], t0);
         let later = t0 + 5 * GRACE;
         c.connected([PEER.to_owned()], later);
-        assert_eq!(
-            c.verdict(later + GRACE / 2),
-            Verdict::Wait {
-                peer: PEER.to_owned()
-            }
-        );
+        assert_eq!(c.verdict(later + GRACE / 2), waiting_for(PEER));
     }
 
     #[test]
